@@ -12,6 +12,8 @@ catkin_python_setup()
 add_message_files(
   FILES
   BetterPoints.msg
+  Landmark.msg
+  LandmarkArray.msg
   PointArray.msg
 )
 

@@ -1,0 +1,30 @@
+# Parameters of turtlebotEKF.py (node ekf_slam), loaded privately by launch/ekf.launch.
+# Every key here is also a default in code (ekf_node.NODE_DEFAULTS, ekf_pipeline.DEFAULTS).
+map_frame: map
+base_frame: base_link
+odom_frame: odom_noise         # frame of the input odometry (child of map when publish_tf)
+publish_tf: false              # map -> odom_frame (REP 105)
+path_period: 0.2               # s between poses of ~path
+path_max_length: 20000
+filter_file: ''                # a student's filter classes (practice/); '' = the package's
+
+# velocity filter, state [vx, vy, w]
+velocity_P0: 0.05                        # initial variance
+velocity_Q: [0.02, 0.02, 0.02]           # random-walk intensity, (m/s^2)^2 s and (rad/s^2)^2 s
+velocity_R: [0.0049, 0.0049, 0.0036]     # twist variance: σv = 0.07 m/s, σw = 0.06 rad/s
+# integrator, state [Δx, Δy, Δψ]
+integrator_P0: 0.001
+integrator_Q_scale: 1.0
+# EKF-SLAM
+initial_pose: [0.0, 0.0, 0.0]            # x (m), y (m), yaw (rad) in map
+initial_pose_sigma: [0.001, 0.001, 0.001]
+gate_probability: 0.99                   # χ² gate, 2 dof (9.210)
+measurement_sigma_floor: 0.01            # m
+measurement_sigma_scale: 1.0
+min_sightings: 3                         # before a new landmark enters the map
+init_agreement: 0.15                     # m, sightings must agree within this of their median
+candidate_timeout: 2.0                   # s
+# timing
+max_dt: 0.1                              # s, cap of one odometry step
+reset_jump: 1.0                          # s, a backwards jump larger than this resets
+max_marker_age: 0.25                     # s

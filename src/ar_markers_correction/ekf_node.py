@@ -1,0 +1,289 @@
+"""ROS wrapper of the EKF-SLAM pipeline: the thesis' ``RosFilter`` (node ``turtlebotEKF.py``).
+
+ROS Parameters (defaults in ``config/ekf.yaml``)
+-----------------------------------------------
+~map_frame : str, 'map'
+    Frame of the estimate (REP 105 ``map``).
+~base_frame : str, 'base_link'
+    Robot frame; the corrected markers must be expressed in it.
+~odom_frame : str, 'odom_noise'
+    Frame of the input odometry, the child of ``map`` when ``~publish_tf`` is true.
+~publish_tf : bool, False
+    Publish ``map → odom_frame`` (REP 105) so that ``odom_frame → base_frame`` from the
+    odometry source completes the tree. Off by default: the thesis' rviz view shows the
+    ground truth and the noisy odometry in their own frames next to the estimate.
+~path_period : float, 0.2
+    Seconds between two poses appended to ``~path``; ``~path_max_length`` (int, 20000) caps it.
+~filter_file : str, ''
+    A Python file defining ``TurtlebotVelocityEkf``, ``VelocityIntegrator`` and/or
+    ``TurtlebotEkfSlam`` (a student's practice); the classes found replace the package's.
+~<every key of ekf_pipeline.DEFAULTS>
+    The filter's noise values, initial covariances, gate probability and timing rules.
+
+Subscribers
+-----------
+odom (nav_msgs/Odometry), remapped to /odomNoise by the launch file
+    Its twist drives the velocity filter; its stamps time everything.
+correctedPosition (ar_markers_correction/PointArray)
+    Corrected markers in ``~base_frame`` with per-axis standard deviations.
+
+Publishers
+----------
+~pose (nav_msgs/Odometry)
+    Robot pose in ``~map_frame`` with its covariance (x, y, yaw filled; z, roll, pitch
+    fixed by the planar model: 1e-9) and the filtered twist with its covariance.
+~path (nav_msgs/Path)
+~landmarks (visualization_msgs/MarkerArray)
+    Per landmark: a cylinder at the estimate, its id as text, its 95 % covariance ellipse.
+~map (ar_markers_correction/LandmarkArray, latched)
+    Ids, estimates and covariances of the landmarks, for tools.
+"""
+import importlib.util
+import math
+import threading
+
+import numpy as np
+import rospy
+import tf2_ros
+from geometry_msgs.msg import Point, PoseStamped, TransformStamped
+from nav_msgs.msg import Odometry, Path
+from visualization_msgs.msg import Marker, MarkerArray
+
+from ar_markers_correction.msg import Landmark, LandmarkArray, PointArray
+
+from .ekf_pipeline import DEFAULTS, EkfSlamPipeline
+from .filters.gating import chi2_threshold
+from .ros_util import DropCounter, get_params
+from .transforms import quaternion_to_yaw, se2_compose, se2_inverse, yaw_to_quaternion
+
+NODE_DEFAULTS = {
+    'map_frame': 'map',
+    'base_frame': 'base_link',
+    'odom_frame': 'odom_noise',
+    'publish_tf': False,
+    'path_period': 0.2,
+    'path_max_length': 20000,
+    'filter_file': '',
+}
+FILTER_CLASS_NAMES = ('TurtlebotVelocityEkf', 'VelocityIntegrator', 'TurtlebotEkfSlam')
+
+
+def load_filter_classes(path):
+    """The filter classes defined in the Python file ``path`` (a student's implementation).
+
+    Raises ValueError when the file defines none of :data:`FILTER_CLASS_NAMES`.
+    """
+    spec = importlib.util.spec_from_file_location('student_filters', path)
+    if spec is None:
+        raise ValueError('filter_file %r is not a Python file' % path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    found = dict((n, getattr(module, n)) for n in FILTER_CLASS_NAMES if hasattr(module, n))
+    if not found:
+        raise ValueError('filter_file %r defines none of %s' % (path, ', '.join(FILTER_CLASS_NAMES)))
+    return found
+
+
+def ellipse_points(mean, cov, probability=0.95, n=36):
+    """Points (n+1, 2) of the ``probability`` confidence ellipse of a 2-D Gaussian."""
+    k = math.sqrt(chi2_threshold(probability, 2))
+    vals, vecs = np.linalg.eigh(0.5 * (cov + cov.T))
+    vals = np.maximum(vals, 0.0)
+    t = np.linspace(0.0, 2.0 * math.pi, n + 1)
+    circle = np.vstack([np.cos(t), np.sin(t)])
+    return (vecs.dot(np.diag(k * np.sqrt(vals))).dot(circle)).T + np.asarray(mean)[None, :]
+
+
+class EkfSlamNode(object):
+    """Holds every ROS contact of the EKF-SLAM node; the maths is in EkfSlamPipeline."""
+
+    def __init__(self):
+        self.cfg = get_params(NODE_DEFAULTS)
+        filter_params = get_params(DEFAULTS)
+        classes = None
+        if self.cfg['filter_file']:
+            classes = load_filter_classes(self.cfg['filter_file'])
+            rospy.loginfo('turtlebotEKF: using %s from %s', ', '.join(sorted(classes)),
+                          self.cfg['filter_file'])
+        self.filter = EkfSlamPipeline(filter_params, classes)
+        self.lock = threading.Lock()
+        self.drops = DropCounter('turtlebotEKF')
+        self.last_odom = None          # last input Odometry message
+        self.last_path_t = None
+        self.path = Path()
+        self.path.header.frame_id = self.cfg['map_frame']
+        self.reported = dict(self.filter.counters)
+
+        self.pub_pose = rospy.Publisher('~pose', Odometry, queue_size=10)
+        self.pub_path = rospy.Publisher('~path', Path, queue_size=1, latch=True)
+        self.pub_landmarks = rospy.Publisher('~landmarks', MarkerArray, queue_size=1, latch=True)
+        self.pub_map = rospy.Publisher('~map', LandmarkArray, queue_size=1, latch=True)
+        self.tf_broadcaster = tf2_ros.TransformBroadcaster() if self.cfg['publish_tf'] else None
+        self.sub_odom = rospy.Subscriber('odom', Odometry, self.on_odom, queue_size=100)
+        self.sub_markers = rospy.Subscriber('correctedPosition', PointArray, self.on_markers,
+                                            queue_size=20)
+
+    # -- callbacks -----------------------------------------------------------------------
+    def on_odom(self, msg):
+        t = msg.header.stamp.to_sec()
+        tw = msg.twist.twist
+        with self.lock:
+            status = self.filter.on_odom(t, [tw.linear.x, tw.linear.y, tw.angular.z])
+            self._report(status, 'odometry at %.3f s' % t)
+            if status in ('ok', 'first', 'reset'):
+                self.last_odom = msg
+                self._publish_pose(msg.header.stamp)
+
+    def on_markers(self, msg):
+        if not msg.points:
+            self.drops.count('empty_frame', 'empty PointArray (no stamp, nothing to do)', 'info')
+            return
+        markers = []
+        stamp = msg.points[0].position.header.stamp
+        for p in msg.points:
+            frame = p.position.header.frame_id.lstrip('/')
+            if frame != self.cfg['base_frame']:
+                self.drops.count('wrong_frame', 'marker %d in frame %r, expected %r'
+                                 % (p.id, frame, self.cfg['base_frame']))
+                continue
+            sx, sy = p.deviation.point.x, p.deviation.point.y
+            markers.append((p.id, [p.position.point.x, p.position.point.y],
+                            np.diag([sx * sx, sy * sy])))
+        with self.lock:
+            status = self.filter.on_markers(stamp.to_sec(), markers)
+            self._report(status, 'marker frame at %.3f s' % stamp.to_sec())
+            if status == 'ok':
+                self._publish_map(stamp)
+                self._publish_pose(stamp)
+
+    def _report(self, status, what):
+        messages = {
+            'stale': 'dropped %s: older than what was already processed' % what,
+            'non_finite': 'dropped %s: non-finite values' % what,
+            'too_old': 'dropped %s: older than the last odometry by more than max_marker_age' % what,
+            'no_odom': 'dropped %s: no odometry received yet' % what,
+        }
+        if status == 'reset':
+            rospy.logwarn('turtlebotEKF: time jumped backwards (%s): bag restarted? '
+                          'filter reset to its initial state', what)
+            self.path.poses = []
+        elif status in messages:
+            self.drops.count(status, messages[status])
+        for key, n in self.filter.counters.items():
+            if key in ('gated', 'refused', 'markers_non_finite') and n > self.reported.get(key, 0):
+                self.drops.count(key, 'marker %s by the filter (%s)' % (
+                    {'gated': 'rejected by the chi2 gate', 'refused': 'update refused',
+                     'markers_non_finite': 'with non-finite values dropped'}[key], what))
+        self.reported = dict(self.filter.counters)
+
+    # -- outputs -------------------------------------------------------------------------
+    def _publish_pose(self, stamp):
+        pose, cov = self.filter.pose()
+        vel, vcov = self.filter.velocity_estimate()
+        msg = Odometry()
+        msg.header.stamp = stamp
+        msg.header.frame_id = self.cfg['map_frame']
+        msg.child_frame_id = self.cfg['base_frame']
+        msg.pose.pose.position.x, msg.pose.pose.position.y = float(pose[0]), float(pose[1])
+        q = yaw_to_quaternion(pose[2])
+        o = msg.pose.pose.orientation
+        o.x, o.y, o.z, o.w = q
+        msg.pose.covariance = _planar_covariance(cov)
+        msg.twist.twist.linear.x, msg.twist.twist.linear.y = float(vel[0]), float(vel[1])
+        msg.twist.twist.angular.z = float(vel[2])
+        msg.twist.covariance = _planar_covariance(vcov)
+        self.pub_pose.publish(msg)
+        t = stamp.to_sec()
+        if self.last_path_t is None or t - self.last_path_t >= self.cfg['path_period'] \
+                or t < self.last_path_t:
+            self.last_path_t = t
+            ps = PoseStamped()
+            ps.header = msg.header
+            ps.pose = msg.pose.pose
+            self.path.poses.append(ps)
+            del self.path.poses[:-int(self.cfg['path_max_length'])]
+            self.path.header.stamp = stamp
+            self.pub_path.publish(self.path)
+        if self.tf_broadcaster is not None and self.last_odom is not None:
+            self._publish_map_to_odom(stamp, pose)
+
+    def _publish_map_to_odom(self, stamp, pose):
+        op = self.last_odom.pose.pose
+        odom_base = np.array([op.position.x, op.position.y, quaternion_to_yaw(
+            (op.orientation.x, op.orientation.y, op.orientation.z, op.orientation.w))])
+        map_odom = se2_compose(pose, se2_inverse(odom_base))
+        tf = TransformStamped()
+        tf.header.stamp = stamp
+        tf.header.frame_id = self.cfg['map_frame']
+        tf.child_frame_id = self.cfg['odom_frame']
+        tf.transform.translation.x, tf.transform.translation.y = map_odom[0], map_odom[1]
+        r = tf.transform.rotation
+        r.x, r.y, r.z, r.w = yaw_to_quaternion(map_odom[2])
+        self.tf_broadcaster.sendTransform(tf)
+
+    def _publish_map(self, stamp):
+        lm = self.filter.landmarks()
+        arr = LandmarkArray()
+        arr.header.stamp = stamp
+        arr.header.frame_id = self.cfg['map_frame']
+        markers = MarkerArray()
+        for s, (mid, (mean, cov)) in enumerate(lm.items()):
+            l = Landmark()
+            l.id = mid
+            l.position.x, l.position.y = float(mean[0]), float(mean[1])
+            l.covariance = [float(v) for v in cov.reshape(-1)]
+            l.observations = int(self.filter.observations[s])
+            arr.landmarks.append(l)
+            markers.markers.extend(self._landmark_markers(stamp, mid, mean, cov))
+        self.pub_map.publish(arr)
+        self.pub_landmarks.publish(markers)
+
+    def _landmark_markers(self, stamp, mid, mean, cov):
+        def base(ns, kind):
+            m = Marker()
+            m.header.stamp = stamp
+            m.header.frame_id = self.cfg['map_frame']
+            m.ns, m.id, m.type, m.action = ns, mid, kind, Marker.ADD
+            m.pose.orientation.w = 1.0
+            return m
+        body = base('landmarks', Marker.CYLINDER)
+        body.pose.position.x, body.pose.position.y, body.pose.position.z = mean[0], mean[1], 0.1
+        body.scale.x = body.scale.y = 0.12
+        body.scale.z = 0.2
+        body.color.r, body.color.g, body.color.b, body.color.a = 1.0, 0.1, 0.8, 1.0
+        label = base('labels', Marker.TEXT_VIEW_FACING)
+        label.pose.position.x, label.pose.position.y, label.pose.position.z = mean[0], mean[1], 0.35
+        label.scale.z = 0.15
+        label.color.r = label.color.g = label.color.b = label.color.a = 1.0
+        label.text = str(mid)
+        ring = base('ellipses', Marker.LINE_STRIP)
+        ring.scale.x = 0.015
+        ring.color.r, ring.color.g, ring.color.b, ring.color.a = 1.0, 0.1, 0.8, 1.0
+        ring.points = [Point(float(x), float(y), 0.01) for x, y in ellipse_points(mean, cov)]
+        return [body, label, ring]
+
+    def spin(self):
+        rospy.spin()
+        rospy.loginfo('turtlebotEKF: %d landmarks; counters: %s; drops: %s',
+                      len(self.filter.ids),
+                      ', '.join('%s=%d' % kv for kv in self.filter.counters.items()),
+                      self.drops.summary())
+
+
+def _planar_covariance(cov3):
+    """Row-major 6x6 ROS covariance from a (3, 3) covariance of (x, y, yaw)."""
+    out = np.zeros((6, 6))
+    idx = [0, 1, 5]
+    out[np.ix_(idx, idx)] = cov3
+    out[2, 2] = out[3, 3] = out[4, 4] = 1e-9
+    return [float(v) for v in out.reshape(-1)]
+
+
+def main():
+    rospy.init_node('turtlebotEKF')
+    try:
+        node = EkfSlamNode()
+    except (ValueError, IOError, OSError, SyntaxError) as err:
+        rospy.logfatal('turtlebotEKF: %s', err)
+        raise SystemExit(1)
+    node.spin()

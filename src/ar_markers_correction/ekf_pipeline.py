@@ -1,0 +1,310 @@
+"""The thesis' ``RosFilter`` without ROS: velocity EKF → integrator → EKF-SLAM, on stamps.
+
+``turtlebotEKF.py`` (the node) and the offline runner both drive this class; it knows no
+rospy, so a bag can be replayed through it without a roscore and the result is the same.
+
+Data flow (SPEC "EKF node")
+---------------------------
+* every odometry message (stamp ``t``, twist ``[vx, vy, w]``):
+  the velocity filter predicts over ``dt = t - t_prev`` (capped at ``max_dt``) and is updated
+  with the twist; the integrator then accumulates the increments
+  ``[Δx, Δy, Δψ]`` with the filtered velocity as input and ``diag(P_velocity)`` as Q.
+* every marker frame (stamp ``t_m``, markers in ``base_link``): the integrator is brought to
+  ``t_m`` with the last filtered velocity, the SLAM filter predicts with the increments and
+  their covariance, the integrator is reset, then every known landmark is updated (one batch
+  call, each gated by χ²) and unknown ids go to a *candidate* list.
+* landmark initialisation (the thesis' future work, §12): a new id is added to the map by
+  state augmentation only after ``min_sightings`` sightings whose map positions lie within
+  ``init_agreement`` metres of their median; the latest sighting is the one augmented (its
+  correlation with the current robot pose is the one the filter must carry).
+
+Timing rules (what happens to messages out of order)
+----------------------------------------------------
+* odometry older than or equal to the last one: dropped and counted (``odom_stale``);
+* a jump backwards by more than ``reset_jump`` seconds (a bag restarted, ``rosbag play -l``):
+  the whole filter is reset to its initial state, counted as ``resets``;
+* a marker frame older than the last processed frame (``markers_stale``) or older than the
+  last odometry by more than ``max_marker_age`` (``markers_too_old``): dropped and counted.
+  A frame slightly older than the last odometry is applied at the odometry time: the robot
+  moved at most ``max_marker_age`` × v since, which the default keeps well below σ.
+
+Every decision lands in :attr:`counters`; the node turns them into throttled log lines.
+"""
+import math
+from collections import OrderedDict
+
+import numpy as np
+
+from .filters import TurtlebotEkfSlam, TurtlebotVelocityEkf, VelocityIntegrator
+from .transforms import se2_compose, se2_compose_jacobians
+
+
+DEFAULTS = OrderedDict([
+    # velocity filter (state [vx, vy, w]); thesis: P0 = 0.05 I, Q = 0.02 I, R = 0.001 I
+    ('velocity_P0', 0.05),              # initial variance, (m/s)^2 and (rad/s)^2
+    ('velocity_Q', [0.02, 0.02, 0.02]),  # random-walk intensity of [vx, vy, w]
+    ('velocity_R', [0.0049, 0.0049, 0.0036]),  # variance of the odometry twist (σ 0.07, 0.06)
+    # integrator: x = [Δx, Δy, Δψ], thesis P0 = 0.001 I
+    ('integrator_P0', 0.001),
+    ('integrator_Q_scale', 1.0),        # multiplies diag(P_velocity) used as the integrator's Q
+    # SLAM filter
+    ('initial_pose', [0.0, 0.0, 0.0]),  # x (m), y (m), yaw (rad) in the map frame
+    ('initial_pose_sigma', [1e-3, 1e-3, 1e-3]),  # std devs of the initial pose
+    ('gate_probability', 0.99),         # χ² gate, 2 dof
+    ('measurement_sigma_floor', 0.01),  # m, lower bound of a marker's σx, σy
+    ('measurement_sigma_scale', 1.0),   # multiplies the corrector's σ (model mismatch margin)
+    ('min_sightings', 3),               # sightings before a new landmark enters the map
+    ('init_agreement', 0.15),           # m, sightings must lie this close to their median
+    ('candidate_timeout', 2.0),         # s, a candidate not seen for this long is forgotten
+    # timing
+    ('max_dt', 0.1),                    # s, cap of one odometry step (SPEC)
+    ('reset_jump', 1.0),                # s, a jump backwards larger than this resets
+    ('max_marker_age', 0.25),           # s, marker frames older than the last odom by more
+])
+
+
+def merge_params(params=None):
+    """Defaults overridden by ``params`` (a dict); unknown keys raise ValueError."""
+    out = OrderedDict(DEFAULTS)
+    for k, v in (params or {}).items():
+        if k not in out:
+            raise ValueError('unknown EKF parameter %r (known: %s)' % (k, ', '.join(out)))
+        out[k] = v
+    return out
+
+
+class EkfSlamPipeline(object):
+    """ROS-free EKF-SLAM pipeline; see the module docstring.
+
+    Parameters
+    ----------
+    params : dict, optional
+        Overrides of :data:`DEFAULTS`.
+    filter_classes : dict, optional
+        ``{'TurtlebotVelocityEkf': cls, 'VelocityIntegrator': cls, 'TurtlebotEkfSlam': cls}``
+        to run a student's classes instead of the package's.
+    """
+
+    def __init__(self, params=None, filter_classes=None):
+        self.params = merge_params(params)
+        classes = {'TurtlebotVelocityEkf': TurtlebotVelocityEkf,
+                   'VelocityIntegrator': VelocityIntegrator,
+                   'TurtlebotEkfSlam': TurtlebotEkfSlam}
+        classes.update(filter_classes or {})
+        self._classes = classes
+        self.counters = OrderedDict((k, 0) for k in (
+            'odom', 'odom_stale', 'odom_non_finite', 'resets', 'frames', 'markers_stale',
+            'markers_too_old', 'markers_non_finite', 'updates', 'gated', 'refused',
+            'landmarks_added', 'candidates_dropped'))
+        self.reset(count=False)
+
+    # -- state ---------------------------------------------------------------------------
+    def reset(self, count=True):
+        """Back to the initial state (empty map, initial pose)."""
+        p = self.params
+        C = self._classes
+        self.velocity = C['TurtlebotVelocityEkf'](np.zeros(3), np.eye(3) * float(p['velocity_P0']))
+        self.integrator = self._new_integrator()
+        x0 = np.asarray(p['initial_pose'], dtype=float)
+        P0 = np.diag(np.asarray(p['initial_pose_sigma'], dtype=float) ** 2)
+        self.slam = C['TurtlebotEkfSlam'](x0.copy(), P0)
+        if hasattr(self.slam, 'gate_probability'):
+            self.slam.gate_probability = float(p['gate_probability'])
+        self.ids = []                     # landmark index -> marker id
+        self.index = {}                   # marker id -> landmark index
+        self.observations = []            # landmark index -> accepted updates
+        self.candidates = {}              # id -> list of (stamp, map xy)
+        self.t_odom = None                # stamp of the last odometry processed
+        self.t_integrated = None          # stamp up to which the integrator has integrated
+        self.t_frame = None               # stamp of the last marker frame processed
+        self.last_decisions = []
+        if count:
+            self.counters['resets'] += 1
+
+    # -- odometry ------------------------------------------------------------------------
+    def on_odom(self, stamp, twist):
+        """Process one odometry twist ``[vx, vy, w]`` at ``stamp`` (s).
+
+        Returns
+        -------
+        str
+            'ok', 'first', 'stale', 'reset' or 'non_finite'.
+        """
+        twist = np.asarray(twist, dtype=float)
+        if not (np.all(np.isfinite(twist)) and math.isfinite(stamp)):
+            self.counters['odom_non_finite'] += 1
+            return 'non_finite'
+        status = 'ok'
+        if self.t_odom is not None and stamp <= self.t_odom:
+            if self.t_odom - stamp > float(self.params['reset_jump']):
+                self.reset()
+                status = 'reset'
+            else:
+                self.counters['odom_stale'] += 1
+                return 'stale'
+        self.counters['odom'] += 1
+        if self.t_odom is None:
+            self.velocity.update(twist, np.diag(self.params['velocity_R']))
+            self.t_odom = self.t_integrated = stamp
+            return 'first' if status == 'ok' else status
+        dt = min(stamp - self.t_odom, float(self.params['max_dt']))
+        self.velocity.prediction(dt, None, np.diag(self.params['velocity_Q']))
+        self.velocity.update(twist, np.diag(self.params['velocity_R']))
+        self._integrate(stamp)
+        self.t_odom = stamp
+        return status
+
+    def _integrate(self, stamp):
+        """Integrate the filtered velocity from ``t_integrated`` to ``stamp``."""
+        if self.t_integrated is None or stamp <= self.t_integrated:
+            return
+        dt = min(stamp - self.t_integrated, float(self.params['max_dt']))
+        Qv = np.diag(np.diag(self.velocity.get_P())) * float(self.params['integrator_Q_scale'])
+        self.integrator.prediction(dt, self.velocity.get_x(), Qv)
+        self.t_integrated = stamp
+
+    # -- markers -------------------------------------------------------------------------
+    def on_markers(self, stamp, markers):
+        """Process one frame of markers seen at ``stamp``.
+
+        Parameters
+        ----------
+        stamp : float
+            Image stamp (s).
+        markers : sequence of (int, array (2,), array (2, 2))
+            ``(id, [x, y] in base_link (m), covariance (m²))``; an empty frame still moves
+            the SLAM filter forward.
+
+        Returns
+        -------
+        str
+            'ok', 'stale', 'too_old', 'no_odom'.
+        """
+        if self.t_frame is not None and stamp < self.t_frame:
+            self.counters['markers_stale'] += 1
+            return 'stale'
+        if self.t_odom is None:
+            return 'no_odom'
+        if self.t_odom - stamp > float(self.params['max_marker_age']):
+            self.counters['markers_too_old'] += 1
+            return 'too_old'
+        self.counters['frames'] += 1
+        self.t_frame = stamp
+        self._integrate(stamp)
+        self._predict_slam()
+        self._apply(stamp, markers)
+        return 'ok'
+
+    def _predict_slam(self):
+        u = self.integrator.get_x()
+        Q = self.integrator.get_P()
+        self.slam.prediction(0.0, u, Q)
+        self.integrator = self._new_integrator()
+
+    def _new_integrator(self):
+        """A fresh integrator (x = 0, P = integrator_P0 · I), the thesis' reset."""
+        integ = self._classes['VelocityIntegrator']()
+        integ.P = np.eye(3) * float(self.params['integrator_P0'])
+        return integ
+
+    def measurement_covariance(self, cov):
+        """R of one marker: the corrector's covariance scaled, with a floor on each σ."""
+        p = self.params
+        cov = np.asarray(cov, dtype=float) * float(p['measurement_sigma_scale']) ** 2
+        floor = float(p['measurement_sigma_floor']) ** 2
+        cov = 0.5 * (cov + cov.T)
+        return cov + np.diag(np.maximum(floor - np.diag(cov), 0.0))
+
+    def _apply(self, stamp, markers):
+        ys, Rs, ss = [], [], []
+        fresh = []
+        for mid, xy, cov in markers:
+            xy = np.asarray(xy, dtype=float).reshape(2)
+            cov = np.asarray(cov, dtype=float).reshape(2, 2)
+            if not (np.all(np.isfinite(xy)) and np.all(np.isfinite(cov))):
+                self.counters['markers_non_finite'] += 1
+                continue
+            R = self.measurement_covariance(cov)
+            if int(mid) in self.index:
+                ys.append(xy); Rs.append(R); ss.append(self.index[int(mid)])
+            else:
+                fresh.append((int(mid), xy, R))
+        self.last_decisions = []
+        if ys:
+            decisions = self.slam.update_batch(ys, Rs, ss)
+            for s, d in zip(ss, decisions):
+                self.last_decisions.append((self.ids[s], d))
+                if d.accepted:
+                    self.counters['updates'] += 1
+                    self.observations[s] += 1
+                elif getattr(d, 'reason', 'gated') == 'gated':
+                    self.counters['gated'] += 1
+                else:
+                    self.counters['refused'] += 1
+        for mid, xy, R in fresh:
+            self._candidate(stamp, mid, xy, R)
+        self._forget_candidates(stamp)
+
+    def _candidate(self, stamp, mid, xy, R):
+        x = self.slam.get_x()
+        c, s = math.cos(x[2]), math.sin(x[2])
+        world = np.array([x[0] + c * xy[0] - s * xy[1], x[1] + s * xy[0] + c * xy[1]])
+        seen = self.candidates.setdefault(mid, [])
+        seen.append((stamp, world))
+        need = max(1, int(self.params['min_sightings']))
+        if len(seen) < need:
+            return
+        pts = np.array([w for _, w in seen[-need:]])
+        med = np.median(pts, axis=0)
+        if np.all(np.linalg.norm(pts - med, axis=1) <= float(self.params['init_agreement'])):
+            s_new = self.slam.state_augmentation(xy, R)
+            if s_new is None:
+                self.counters['refused'] += 1
+                return
+            self.index[mid] = len(self.ids)
+            self.ids.append(mid)
+            self.observations.append(1)
+            del self.candidates[mid]
+            self.counters['landmarks_added'] += 1
+        else:
+            del seen[:-need + 1] if need > 1 else seen[:]
+
+    def _forget_candidates(self, stamp):
+        timeout = float(self.params['candidate_timeout'])
+        for mid in list(self.candidates):
+            if stamp - self.candidates[mid][-1][0] > timeout:
+                del self.candidates[mid]
+                self.counters['candidates_dropped'] += 1
+
+    # -- outputs -------------------------------------------------------------------------
+    def pose(self):
+        """Current robot pose and covariance: the SLAM pose ⊕ the not-yet-applied increment.
+
+        Returns
+        -------
+        (array (3,), array (3, 3))
+            ``[x, y, yaw]`` in the map frame and its covariance (the increment's covariance
+            propagated through the composition Jacobians).
+        """
+        x = self.slam.get_x()
+        P = self.slam.get_P()
+        inc = self.integrator.get_x()
+        Pinc = self.integrator.get_P()
+        ja, jb = se2_compose_jacobians(x[:3], inc)
+        pose = se2_compose(x[:3], inc)
+        cov = ja.dot(P[:3, :3]).dot(ja.T) + jb.dot(Pinc).dot(jb.T)
+        return pose, 0.5 * (cov + cov.T)
+
+    def velocity_estimate(self):
+        """Filtered twist ``[vx, vy, w]`` and its covariance (3, 3)."""
+        return self.velocity.get_x(), self.velocity.get_P()
+
+    def landmarks(self):
+        """``OrderedDict`` id → (mean (2,), covariance (2, 2)) of the mapped landmarks."""
+        x = self.slam.get_x()
+        P = self.slam.get_P()
+        out = OrderedDict()
+        for s, mid in enumerate(self.ids):
+            i = 3 + 2 * s
+            out[mid] = (x[i:i + 2].copy(), P[i:i + 2, i:i + 2].copy())
+        return out

@@ -1,0 +1,58 @@
+"""Helpers shared by the ROS wrappers (imports rospy): parameters, counters, stamps."""
+import rospy
+
+
+def get_params(defaults, namespace='~'):
+    """Read every key of ``defaults`` from the parameter server (private names by default).
+
+    Returns a dict of the same keys, each the parameter's value or the default; the type of a
+    value that comes from the server is checked against the default's (int accepted for
+    float) and a clear error is raised for a mismatch.
+    """
+    out = {}
+    for key, default in defaults.items():
+        value = rospy.get_param(namespace + key, default)
+        if default is not None and not _same_kind(value, default):
+            raise ValueError('parameter %s%s = %r: expected a %s like the default %r'
+                             % (namespace, key, value, type(default).__name__, default))
+        out[key] = value
+    return out
+
+
+def _same_kind(value, default):
+    if isinstance(default, bool):
+        return isinstance(value, bool)
+    if isinstance(default, (int, float)):
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if isinstance(default, (list, tuple)):
+        return isinstance(value, (list, tuple))
+    if isinstance(default, str):
+        return isinstance(value, str)
+    return True
+
+
+class DropCounter(object):
+    """Counts dropped or rejected inputs by reason and logs each reason throttled.
+
+    ``count(reason, message)`` increments the counter and emits a ``logwarn`` at most once
+    every ``period`` seconds per reason, with the running total in the line.
+    """
+
+    def __init__(self, name, period=5.0):
+        self.name = name
+        self.period = period
+        self.counts = {}
+        self._last = {}
+
+    def count(self, reason, message, level='warn'):
+        n = self.counts.get(reason, 0) + 1
+        self.counts[reason] = n
+        now = rospy.get_time()
+        last = self._last.get(reason)
+        if last is None or now - last >= self.period or now < last:
+            self._last[reason] = now
+            log = rospy.logwarn if level == 'warn' else rospy.loginfo
+            log('%s: %s (%s: %d so far)', self.name, message, reason, n)
+
+    def summary(self):
+        return ', '.join('%s=%d' % kv for kv in sorted(self.counts.items())) or 'nothing dropped'
