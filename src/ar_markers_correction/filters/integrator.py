@@ -1,0 +1,92 @@
+"""Integration of the filtered velocities between two landmark updates
+(thesis section 8.5.3).
+
+State ``x = [dx, dy, dpsi]``: the pose increment since the last reset,
+expressed in the robot frame at that reset.  Input ``u = [vx, vy, w]`` (the
+velocity filter's state), noise ``n`` on ``u`` entering as an acceleration
+over the step ``t`` (covariance ``Q``: the node passes the velocity filter's
+covariance).  With ``c = cos(dpsi)``, ``s = sin(dpsi)``:
+
+.. math::
+    f(x, u, n) = x + B\\,(u + \\tfrac{t}{2} n), \\qquad
+    B = \\partial f/\\partial u =
+    \\begin{bmatrix} c t & -s t & 0 \\\\ s t & c t & 0 \\\\ 0 & 0 & t \\end{bmatrix}
+
+.. math::
+    W = \\partial f/\\partial n = \\tfrac{t}{2} B, \\qquad
+    A = \\partial f/\\partial x =
+    \\begin{bmatrix} 1 & 0 & -t (s v_x + c v_y) \\\\
+                     0 & 1 & t (c v_x - s v_y) \\\\ 0 & 0 & 1 \\end{bmatrix}
+
+Decision on ``A``: the thesis (section 8.5.3.2 and its listing) uses
+``A = I``.  That ignores that ``B`` depends on ``dpsi``, i.e. that the
+uncertainty of the heading increment rotates the next position increment;
+with ``A = I`` the position part of ``P`` grows too slowly during turns.
+This module uses the true Jacobian above (it equals ``I`` only when ``u`` has
+no linear velocity or ``t = 0``).  ``W = B t / 2`` is kept as the thesis and
+the SPEC state it: it is the exact ``df/dn`` of the thesis' noise model.
+"""
+import numpy as np
+
+from .ekf import ExtendedKalmanFilter
+
+STATE_DIM = 3
+#: Initial (and reset) covariance of the increment, as in the thesis.
+DEFAULT_P0_SCALE = 0.001
+
+
+class VelocityIntegrator(ExtendedKalmanFilter):
+    """Class to integrate the Turtlebot velocities between two time steps.
+
+    Parameters
+    ----------
+    P0 : array_like, shape (3, 3), optional
+        Covariance at start and after :meth:`reset`; default ``0.001 * I``.
+        The state starts (and resets) at ``[0, 0, 0]``.
+    """
+
+    def __init__(self, P0=None):
+        if P0 is None:
+            P0 = DEFAULT_P0_SCALE * np.eye(STATE_DIM)
+        ExtendedKalmanFilter.__init__(self, np.zeros(STATE_DIM), P0,
+                                      normalize_angle=[False, False, True])
+        self.P0 = self.get_P()
+
+    def reset(self):
+        """Start a new increment: ``x = 0``, ``P = P0``."""
+        self.x = np.zeros(STATE_DIM)
+        self.P = np.copy(self.P0)
+
+    @staticmethod
+    def _input(u):
+        """``u`` as a float vector ``[vx, vy, w]``."""
+        u = np.asarray(u, dtype=float).reshape(-1)
+        if u.shape[0] != STATE_DIM:
+            raise ValueError('VelocityIntegrator input is [vx, vy, w]: '
+                             'u must have length 3, got %d' % u.shape[0])
+        return u
+
+    def calculate_f(self, inc_t=0.0, u=None):
+        """Computes ``f(x, u) = x + B u``, shape (3,)."""
+        return self.x + self.calculate_B(inc_t, u).dot(self._input(u))
+
+    def calculate_A(self, inc_t=0.0, u=None):
+        """``A = df/dx`` (true Jacobian, see the module docstring), (3, 3)."""
+        vx, vy, _ = self._input(u)
+        c, s = np.cos(self.x[2]), np.sin(self.x[2])
+        A = np.eye(STATE_DIM)
+        A[0, 2] = -inc_t * (s * vx + c * vy)
+        A[1, 2] = inc_t * (c * vx - s * vy)
+        return A
+
+    def calculate_B(self, inc_t=0.0, u=None):
+        """``B = df/du``, shape (3, 3)."""
+        ct = np.cos(self.x[2]) * inc_t
+        st = np.sin(self.x[2]) * inc_t
+        return np.array([[ct, -st, 0.0],
+                         [st, ct, 0.0],
+                         [0.0, 0.0, inc_t]])
+
+    def calculate_W(self, inc_t=0.0, u=None):
+        """``W = df/dn = B t / 2``, shape (3, 3)."""
+        return self.calculate_B(inc_t, u) * (0.5 * inc_t)
