@@ -13,7 +13,8 @@ velocity_P0: 0.05                        # initial variance
 velocity_Q: [0.02, 0.02, 0.02]           # random-walk intensity, (m/s^2)^2 s and (rad/s^2)^2 s
 velocity_R: [0.0049, 0.0049, 0.0036]     # twist variance: σv = 0.07 m/s, σw = 0.06 rad/s
 # integrator, state [Δx, Δy, Δψ]
-integrator_P0: 0.001
+integrator_P0: 1.0e-8                    # thesis: 0.001 (see ekf_pipeline "Process noise")
+integrator_noise: twist                  # twist | thesis
 integrator_Q_scale: 1.0
 # EKF-SLAM
 initial_pose: [0.0, 0.0, 0.0]            # x (m), y (m), yaw (rad) in map

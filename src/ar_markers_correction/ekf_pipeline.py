@@ -18,6 +18,20 @@ Data flow (SPEC "EKF node")
   ``init_agreement`` metres of their median; the latest sighting is the one augmented (its
   correlation with the current robot pose is the one the filter must carry).
 
+Process noise of the increments (a decision; the thesis' values do not work)
+--------------------------------------------------------------------------
+The integrator's prediction is ``P = A P Aᵀ + W Q Wᵀ`` with ``W = B·t/2`` (SPEC). The thesis
+passes ``Q = diag(P_velocity)`` and restarts every window at ``P0 = 0.001·I``. Measured on a
+seeded synthetic run (``test_ekf_pipeline``), that gives the SLAM filter a per-frame noise that
+depends on the frame rate (0.001 per frame, whatever the motion) and nothing that grows with
+the distance driven, so the filter is wrong in both directions and its map drifts. The reason:
+the filtered velocity's error is correlated over the filter's time constant (~0.5 s), so
+integrating it is not averaging it away; over a window its integral has about the covariance
+of the integral of the raw twist. ``integrator_noise: twist`` (the default) therefore passes
+``Q = diag(velocity_R)·(2/t)²``, so that ``W Q Wᵀ = B R Bᵀ``: the covariance of integrating
+the measured twist, and ``integrator_P0`` is ~0. ``integrator_noise: thesis`` restores the
+thesis' choice (with ``integrator_P0: 0.001``) for comparisons.
+
 Timing rules (what happens to messages out of order)
 ----------------------------------------------------
 * odometry older than or equal to the last one: dropped and counted (``odom_stale``);
@@ -45,8 +59,9 @@ DEFAULTS = OrderedDict([
     ('velocity_Q', [0.02, 0.02, 0.02]),  # random-walk intensity of [vx, vy, w]
     ('velocity_R', [0.0049, 0.0049, 0.0036]),  # variance of the odometry twist (σ 0.07, 0.06)
     # integrator: x = [Δx, Δy, Δψ], thesis P0 = 0.001 I
-    ('integrator_P0', 0.001),
-    ('integrator_Q_scale', 1.0),        # multiplies diag(P_velocity) used as the integrator's Q
+    ('integrator_P0', 1e-8),            # thesis: 0.001 (see "Process noise" above)
+    ('integrator_noise', 'twist'),      # 'twist' or 'thesis' (see "Process noise" above)
+    ('integrator_Q_scale', 1.0),        # multiplies the integrator's Q
     # SLAM filter
     ('initial_pose', [0.0, 0.0, 0.0]),  # x (m), y (m), yaw (rad) in the map frame
     ('initial_pose_sigma', [1e-3, 1e-3, 1e-3]),  # std devs of the initial pose
@@ -87,6 +102,9 @@ class EkfSlamPipeline(object):
 
     def __init__(self, params=None, filter_classes=None):
         self.params = merge_params(params)
+        if self.params['integrator_noise'] not in ('twist', 'thesis'):
+            raise ValueError("integrator_noise must be 'twist' or 'thesis', got %r"
+                             % (self.params['integrator_noise'],))
         classes = {'TurtlebotVelocityEkf': TurtlebotVelocityEkf,
                    'VelocityIntegrator': VelocityIntegrator,
                    'TurtlebotEkfSlam': TurtlebotEkfSlam}
@@ -159,8 +177,11 @@ class EkfSlamPipeline(object):
         if self.t_integrated is None or stamp <= self.t_integrated:
             return
         dt = min(stamp - self.t_integrated, float(self.params['max_dt']))
-        Qv = np.diag(np.diag(self.velocity.get_P())) * float(self.params['integrator_Q_scale'])
-        self.integrator.prediction(dt, self.velocity.get_x(), Qv)
+        if self.params['integrator_noise'] == 'thesis':
+            Q = np.diag(np.diag(self.velocity.get_P()))
+        else:
+            Q = np.diag(self.params['velocity_R']) * (2.0 / dt) ** 2
+        self.integrator.prediction(dt, self.velocity.get_x(), Q * float(self.params['integrator_Q_scale']))
         self.t_integrated = stamp
 
     # -- markers -------------------------------------------------------------------------
@@ -267,7 +288,7 @@ class EkfSlamPipeline(object):
             del self.candidates[mid]
             self.counters['landmarks_added'] += 1
         else:
-            del seen[:-need + 1] if need > 1 else seen[:]
+            del seen[0]   # the oldest sighting leaves; the next one gets its chance
 
     def _forget_candidates(self, stamp):
         timeout = float(self.params['candidate_timeout'])

@@ -1,0 +1,48 @@
+<launch>
+  <!-- The whole system of the thesis: detector, camera mount, corrector, odometry noise,
+       EKF-SLAM and rviz. Replay a run with: rosbag play -(-)clock run.bag, and use_sim_time:=true -->
+  <arg name="use_sim_time" default="false"/>
+  <arg name="detector" default="none"
+       doc="none (detections come from a bag or the simulator) | opencv (our cv2.aruco node) | aruco_ros"/>
+  <arg name="noise" default="true" doc="false: no odomNoise node, the EKF reads /odom"/>
+  <arg name="seed" default="-1" doc="seed of the odometry noise"/>
+  <arg name="correction" default="true" doc="false: the corrector's bias surfaces off"/>
+  <arg name="calibration_file" default="$(find ar_markers_correction)/config/calibration_thesis.yaml"/>
+  <arg name="rviz" default="$(eval optenv('DISPLAY', '') != '')" doc="default: on when a display exists"/>
+  <arg name="publish_tf" default="false" doc="EKF publishes map -> odom frame (REP 105)"/>
+  <arg name="display_frames" default="true"
+       doc="static identity map -> odom and map -> odom_noise, so that the truth (/odom) and the noisy
+            odometry (/odomNoise) are drawn next to the estimate, as in the thesis' figures"/>
+  <arg name="filter_file" default="" doc="run a student's filter classes instead of the package's"/>
+  <!-- camera mount base_link -> camera_aruco (camera optical frame: x right, y down, z forward) -->
+  <arg name="camera_mount" default="true" doc="false when tf already has base_link -> camera_aruco"/>
+  <arg name="cam_x" default="0.10"/> <arg name="cam_y" default="0.0"/> <arg name="cam_z" default="0.20"/>
+  <arg name="cam_yaw" default="-1.5707963267948966"/> <arg name="cam_pitch" default="0.0"/>
+  <arg name="cam_roll" default="-1.5707963267948966"/>
+
+  <param name="use_sim_time" value="$(arg use_sim_time)"/>
+
+  <node if="$(arg camera_mount)" pkg="tf2_ros" type="static_transform_publisher" name="camera_mount_tf"
+        args="$(arg cam_x) $(arg cam_y) $(arg cam_z) $(arg cam_yaw) $(arg cam_pitch) $(arg cam_roll) base_link camera_aruco"/>
+  <group if="$(arg display_frames)">
+    <node if="$(eval not (arg('publish_tf') and not arg('noise')))" pkg="tf2_ros"
+          type="static_transform_publisher" name="map_to_odom_tf" args="0 0 0 0 0 0 map odom"/>
+    <node unless="$(arg publish_tf)" pkg="tf2_ros" type="static_transform_publisher" name="map_to_odom_noise_tf"
+          args="0 0 0 0 0 0 map odom_noise"/>
+  </group>
+
+  <include file="$(find ar_markers_correction)/launch/dataGetter.launch">
+    <arg name="correction" value="$(arg correction)"/>
+    <arg name="calibration_file" value="$(arg calibration_file)"/>
+  </include>
+  <include if="$(arg noise)" file="$(find ar_markers_correction)/launch/odomNoise.launch">
+    <arg name="seed" value="$(arg seed)"/>
+  </include>
+  <include file="$(find ar_markers_correction)/launch/turtlebotEKF.launch">
+    <arg name="odom_topic" value="$(eval '/odomNoise' if arg('noise') else '/odom')"/>
+    <arg name="odom_frame" value="$(eval 'odom_noise' if arg('noise') else 'odom')"/>
+    <arg name="publish_tf" value="$(arg publish_tf)"/>
+    <arg name="filter_file" value="$(arg filter_file)"/>
+  </include>
+  <include if="$(arg rviz)" file="$(find ar_markers_correction)/launch/rviz.launch"/>
+</launch>

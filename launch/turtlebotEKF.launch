@@ -1,0 +1,16 @@
+<launch>
+  <!-- Velocity EKF -> integrator -> EKF-SLAM (turtlebotEKF.py) -->
+  <arg name="odom_topic" default="/odomNoise" doc="/odom when the noise node is off"/>
+  <arg name="publish_tf" default="false" doc="publish map -> odom_frame (REP 105)"/>
+  <arg name="odom_frame" default="odom_noise" doc="frame of the odometry on odom_topic"/>
+  <arg name="filter_file" default="" doc="a student's filter classes (Python file)"/>
+  <arg name="params" default="$(find ar_markers_correction)/config/ekf.yaml"/>
+  <node pkg="ar_markers_correction" type="turtlebotEKF.py" name="turtlebotEKF" output="screen">
+    <rosparam file="$(arg params)" command="load"/>
+    <param name="publish_tf" value="$(arg publish_tf)"/>
+    <param name="odom_frame" value="$(arg odom_frame)"/>
+    <param name="filter_file" value="$(arg filter_file)"/>
+    <remap from="odom" to="$(arg odom_topic)"/>
+    <remap from="correctedPosition" to="/correctedPosition"/>
+  </node>
+</launch>
