@@ -7,7 +7,7 @@ import pytest
 import yaml
 
 from ar_markers_correction.calibration import (
-    CalibrationModel, MeasurementRow, THESIS_POLY_X, THESIS_POLY_Z,
+    CalibrationModel, MeasurementRow, THESIS_POLY_X,
     calibration_residuals, fit_calibration, fit_poly2, fit_poly23, measurement_name,
     mirror_right_to_left, parse_measurement_name, poly2, poly23, poly23_terms,
     read_calibration_table, read_measurement_dir, read_measurement_file,
