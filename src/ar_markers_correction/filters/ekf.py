@@ -55,6 +55,13 @@ SINGULAR = 'singular'
 PREDICTION_NON_FINITE = 'prediction_non_finite'
 
 
+def _quiet():
+    """Context silencing overflow/invalid warnings: such results are
+    expected on refused steps, where they are detected and reported.  (A new
+    ``errstate`` per use: one instance must not be nested.)"""
+    return np.errstate(over='ignore', invalid='ignore')
+
+
 def _all_finite(*arrays):
     """True when every entry of every array is finite."""
     for a in arrays:
@@ -256,9 +263,10 @@ class ExtendedKalmanFilter(object):
         A = np.asarray(self.calculate_A(inc_t, u), dtype=float)
         W = np.asarray(self.calculate_W(inc_t, u), dtype=float)
         Q = _as_square(Q, 'Q', W.shape[1])
-        x_new = np.array(self.calculate_f(inc_t, u), dtype=float).reshape(-1)
-        self._wrap_state(x_new)
-        P_new = _symmetrize(A.dot(self.P).dot(A.T) + W.dot(Q).dot(W.T))
+        with _quiet():
+            x_new = np.array(self.calculate_f(inc_t, u), dtype=float).reshape(-1)
+            self._wrap_state(x_new)
+            P_new = _symmetrize(A.dot(self.P).dot(A.T) + W.dot(Q).dot(W.T))
         if not _all_finite(x_new, P_new):
             self.counts[PREDICTION_NON_FINITE] += 1
             return False
@@ -324,16 +332,17 @@ class ExtendedKalmanFilter(object):
         y = _as_vector(y, 'y', m)
         R = _as_square(R, 'R', m)
         H = np.asarray(self.calculate_H(s), dtype=float)
-        z = self.residual(y, h)
-        PHt = self.P.dot(H.T)
-        Z = _symmetrize(H.dot(PHt) + R)
-        decision = self._screen(z, Z)
-        if not decision.accepted:
-            return self._record(decision)
-        K = PHt.dot(np.linalg.inv(Z))
-        x_new = self._wrap_state(self.x + K.dot(z))
-        I_KH = np.eye(self.x.shape[0]) - K.dot(H)
-        P_new = _symmetrize(I_KH.dot(self.P).dot(I_KH.T) + K.dot(R).dot(K.T))
+        with _quiet():
+            z = self.residual(y, h)
+            PHt = self.P.dot(H.T)
+            Z = _symmetrize(H.dot(PHt) + R)
+            decision = self._screen(z, Z)
+            if not decision.accepted:
+                return self._record(decision)
+            K = PHt.dot(np.linalg.inv(Z))
+            x_new = self._wrap_state(self.x + K.dot(z))
+            I_KH = np.eye(self.x.shape[0]) - K.dot(H)
+            P_new = _symmetrize(I_KH.dot(self.P).dot(I_KH.T) + K.dot(R).dot(K.T))
         if not _all_finite(x_new, P_new):
             return self._record(decision._replace(accepted=False,
                                                   reason=NON_FINITE))
@@ -346,8 +355,10 @@ class ExtendedKalmanFilter(object):
 
         .. math:: d^2 = z^T Z^{-1} z < M^2 = \\chi^2_{\\mathrm{len}(z)}(p)
 
-        With ``gate_probability`` None every innovation is accepted.  The
-        decision (with ``d^2``) is stored in :attr:`last_gate`.
+        With ``gate_probability`` None every innovation with a finite ``d^2``
+        is accepted.  The decision (with ``d^2``) is stored in
+        :attr:`last_gate`; a non-finite ``d^2`` (overflow) is rejected with
+        reason ``'non_finite'``.
 
         Parameters
         ----------
@@ -364,8 +375,12 @@ class ExtendedKalmanFilter(object):
         z = np.asarray(z, dtype=float).reshape(-1)
         Z = np.asarray(Z, dtype=float)
         dof = int(z.shape[0])
-        d2 = float(z.dot(np.linalg.solve(Z, z)))
+        with _quiet():
+            d2 = float(z.dot(np.linalg.solve(Z, z)))
         thr = self._threshold(dof)
+        if not np.isfinite(d2):  # overflow: a numeric failure, not a gate
+            self.last_gate = GateDecision(False, d2, thr, dof, NON_FINITE)
+            return False
         accepted = bool(d2 < thr)
         self.last_gate = GateDecision(accepted, d2, thr, dof,
                                       ACCEPTED if accepted else GATED)

@@ -82,7 +82,7 @@ import numpy as np
 
 from .angles import wrap_angle
 from .ekf import (ExtendedKalmanFilter, NON_FINITE, _all_finite, _as_square,
-                  _as_vector, _symmetrize)
+                  _as_vector, _quiet, _symmetrize)
 
 ROBOT_DIM = 3
 LANDMARK_DIM = 2
@@ -380,13 +380,14 @@ class TurtlebotEkfSlam(ExtendedKalmanFilter):
             raise ValueError('prediction needs the process noise covariance Q')
         u = self._increment(u)
         Q = _as_square(Q, 'Q', ROBOT_DIM)
-        A_r, W_r = self._robot_jacobians(u)
-        pose = self._robot_motion(u)
-        pose[2] = wrap_angle(pose[2])
         P = self.P
         r = ROBOT_DIM
-        P_rr = _symmetrize(A_r.dot(P[:r, :r]).dot(A_r.T) + W_r.dot(Q).dot(W_r.T))
-        P_rm = A_r.dot(P[:r, r:])
+        with _quiet():
+            A_r, W_r = self._robot_jacobians(u)
+            pose = self._robot_motion(u)
+            pose[2] = wrap_angle(pose[2])
+            P_rr = _symmetrize(A_r.dot(P[:r, :r]).dot(A_r.T) + W_r.dot(Q).dot(W_r.T))
+            P_rm = A_r.dot(P[:r, r:])
         if not _all_finite(pose, P_rr, P_rm):
             self.counts['prediction_non_finite'] += 1
             return False
@@ -458,32 +459,42 @@ class TurtlebotEkfSlam(ExtendedKalmanFilter):
         H = np.zeros((n, 0))
         decisions = []
         for y, R, j in zip(ys, Rs, offsets):
-            H_c, cols = self._H_compact(x, j)
-            P_cols = P0[:, cols]
-            if G.shape[1]:
-                P_cols += G.dot(H[cols].T)
-            a = P_cols.dot(H_c.T)                      # P H^T, (n, 2)
-            Z = _symmetrize(H_c.dot(a[cols]) + R)      # H P H^T + R
-            z = self.residual(y, self._h_at(x, j))
-            decision = self._screen(z, Z)
-            if decision.accepted:
-                Zinv = _symmetrize(np.linalg.inv(Z))
-                K = a.dot(Zinv)
-                b = a - 0.5 * K.dot(Z)
-                x_new = self._wrap_state(x + K.dot(z))
-                diag_new = diag - 2.0 * np.einsum('ij,ij->i', K, b)
-                if _all_finite(x_new, K, b, diag_new):
-                    x = x_new
-                    diag = diag_new
-                    G = np.hstack([G, K, b])
-                    H = np.hstack([H, -b, -K])
-                else:
-                    decision = decision._replace(accepted=False, reason=NON_FINITE)
+            with _quiet():
+                decision, step = self._batch_step(x, diag, G, H, P0, y, R, j)
+            if step is not None:
+                x, diag, G, H = step
             decisions.append(self._record(decision))
         if G.shape[1]:
             self.x = x
             apply_symmetric_lowrank(self.P, G, H)
         return decisions
+
+    def _batch_step(self, x, diag, G, H, P0, y, R, j):
+        """One measurement of :meth:`update_batch`.
+
+        The current covariance is ``P0 + G H^T`` (its diagonal: ``diag``).
+        Returns the decision and, when accepted, the new ``(x, diag, G, H)``
+        (else None).
+        """
+        H_c, cols = self._H_compact(x, j)
+        P_cols = P0[:, cols]
+        if G.shape[1]:
+            P_cols += G.dot(H[cols].T)
+        a = P_cols.dot(H_c.T)                      # P H^T, (n, 2)
+        Z = _symmetrize(H_c.dot(a[cols]) + R)      # H P H^T + R
+        z = self.residual(y, self._h_at(x, j))
+        decision = self._screen(z, Z)
+        if decision.accepted:
+            Zinv = _symmetrize(np.linalg.inv(Z))
+            K = a.dot(Zinv)
+            b = a - 0.5 * K.dot(Z)
+            x_new = self._wrap_state(x + K.dot(z))
+            diag_new = diag - 2.0 * np.einsum('ij,ij->i', K, b)
+            if _all_finite(x_new, K, b, diag_new):
+                return decision, (x_new, diag_new, np.hstack([G, K, b]),
+                                  np.hstack([H, -b, -K]))
+            decision = decision._replace(accepted=False, reason=NON_FINITE)
+        return decision, None
 
     # ----------------------------------------------------------- dense filter
     def prediction_dense(self, inc_t=0.0, u=None, Q=None):
