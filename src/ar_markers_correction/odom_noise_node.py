@@ -1,0 +1,109 @@
+"""ROS wrapper of the odometry noise injector (node ``odomNoise``, executable odomNoise.py).
+
+ROS Parameters (defaults in ``config/odom_noise.yaml``)
+------------------------------------------------------
+~sigma_v : float, 0.07
+    Std dev (m/s) of the Gaussian noise added to the forward speed.
+~sigma_w : float, 0.06
+    Std dev (rad/s) of the Gaussian noise added to the yaw rate.
+~seed : int, -1
+    Random seed; -1 draws a fresh one (logged, so the run can be repeated).
+~max_dt : float, 0.1
+    Cap (s) of one integration step; dt comes from the message stamps.
+~frame_id : str, 'odom_noise'
+~child_frame_id : str, 'base_link'
+~reset_jump : float, 1.0
+    A stamp jump backwards larger than this (s) restarts the integration (bag looped); a
+    smaller one is an out-of-order message: dropped and counted.
+
+Subscribers
+-----------
+/odom (nav_msgs/Odometry): the Kobuki's (or the simulator's) odometry, the truth here.
+
+Publishers
+----------
+/odomNoise (nav_msgs/Odometry)
+    The noisy twist (covariance diag(σv², -, -, -, -, σw²)) and the pose integrated from it,
+    with the covariance propagated from the injected noise, in ``~frame_id``.
+"""
+import random
+
+import rospy
+from nav_msgs.msg import Odometry
+
+from .odom_noise import OdomNoiseInjector, pose_covariance_6x6, twist_covariance_6x6
+from .ros_util import DropCounter, get_params
+from .transforms import yaw_to_quaternion
+
+DEFAULTS = {
+    'sigma_v': 0.07,
+    'sigma_w': 0.06,
+    'seed': -1,
+    'max_dt': 0.1,
+    'frame_id': 'odom_noise',
+    'child_frame_id': 'base_link',
+    'reset_jump': 1.0,
+}
+
+
+class OdomNoiseNode(object):
+    """All ROS contact of the noise injector; the maths is in :class:`OdomNoiseInjector`."""
+
+    def __init__(self):
+        self.cfg = get_params(DEFAULTS)
+        seed = int(self.cfg['seed'])
+        if seed < 0:
+            seed = random.SystemRandom().randrange(2 ** 31)
+        self.seed = seed
+        self.injector = OdomNoiseInjector(self.cfg['sigma_v'], self.cfg['sigma_w'], seed,
+                                          self.cfg['max_dt'])
+        self.drops = DropCounter('odomNoise')
+        self.twist_cov = [float(v) for v in twist_covariance_6x6(self.cfg["sigma_v"], self.cfg["sigma_w"])]
+        self.pub = rospy.Publisher('/odomNoise', Odometry, queue_size=50)
+        self.sub = rospy.Subscriber('/odom', Odometry, self.on_odom, queue_size=100)
+        rospy.loginfo('odomNoise: sigma_v %.3f m/s, sigma_w %.3f rad/s, seed %d',
+                      self.cfg['sigma_v'], self.cfg['sigma_w'], seed)
+
+    def on_odom(self, msg):
+        t = msg.header.stamp.to_sec()
+        last = self.injector.last_stamp
+        if last is not None and t < last and last - t <= self.cfg['reset_jump']:
+            self.drops.count('stale', '/odom at %.3f s older than the last one (%.3f s): '
+                             'dropped' % (t, last))
+            return
+        step = self.injector.step(t, msg.twist.twist.linear.x, msg.twist.twist.angular.z)
+        if step is None:
+            self.drops.count('non_finite', '/odom at %.3f s has a non-finite twist or stamp: '
+                             'dropped' % t)
+            return
+        if step.reset:
+            rospy.logwarn('odomNoise: stamps jumped back %.1f s (bag restarted?): integration '
+                          'restarted at the origin of %s', last - t, self.cfg['frame_id'])
+        out = Odometry()
+        out.header.stamp = msg.header.stamp
+        out.header.frame_id = self.cfg['frame_id']
+        out.child_frame_id = self.cfg['child_frame_id']
+        out.pose.pose.position.x, out.pose.pose.position.y = step.x, step.y
+        o = out.pose.pose.orientation
+        o.x, o.y, o.z, o.w = yaw_to_quaternion(step.yaw)
+        out.pose.covariance = [float(v) for v in pose_covariance_6x6(step.covariance)]
+        out.twist.twist.linear.x = step.v
+        out.twist.twist.angular.z = step.w
+        out.twist.covariance = self.twist_cov
+        self.pub.publish(out)
+
+    def spin(self):
+        rospy.spin()
+        rospy.loginfo('odomNoise: %d messages, %d resets, %d capped steps; dropped: %s',
+                      self.injector.steps, self.injector.resets, self.injector.capped,
+                      self.drops.summary())
+
+
+def main():
+    rospy.init_node('odomNoise')
+    try:
+        node = OdomNoiseNode()
+    except ValueError as err:
+        rospy.logfatal('odomNoise: %s', err)
+        raise SystemExit(1)
+    node.spin()
