@@ -94,6 +94,41 @@ def ellipse_points(mean, cov, probability=0.95, n=36):
     return (vecs.dot(np.diag(k * np.sqrt(vals))).dot(circle)).T + np.asarray(mean)[None, :]
 
 
+LANDMARK_COLOR = (1.0, 0.1, 0.8, 1.0)   # magenta (r, g, b, a) of the landmark cylinders and ellipses
+
+
+def landmark_markers(stamp, frame, mid, mean, cov):
+    """The three rviz markers of landmark ``mid``: cylinder, id label, 95 % ellipse.
+
+    ``mean`` (2,) and ``cov`` (2, 2) are the landmark's estimate in ``frame``; the markers use
+    the namespaces 'landmarks', 'labels' and 'ellipses', each with ``id = mid``.
+    """
+    def base(ns, kind):
+        m = Marker()
+        m.header.stamp = stamp
+        m.header.frame_id = frame
+        m.ns, m.id, m.type, m.action = ns, int(mid), kind, Marker.ADD
+        m.pose.orientation.w = 1.0
+        return m
+    mean = np.asarray(mean, dtype=float)
+    cov = np.asarray(cov, dtype=float)
+    body = base('landmarks', Marker.CYLINDER)
+    body.pose.position.x, body.pose.position.y, body.pose.position.z = float(mean[0]), float(mean[1]), 0.1
+    body.scale.x = body.scale.y = 0.12
+    body.scale.z = 0.2
+    body.color.r, body.color.g, body.color.b, body.color.a = LANDMARK_COLOR
+    label = base('labels', Marker.TEXT_VIEW_FACING)
+    label.pose.position.x, label.pose.position.y, label.pose.position.z = float(mean[0]), float(mean[1]), 0.35
+    label.scale.z = 0.15
+    label.color.r = label.color.g = label.color.b = label.color.a = 1.0
+    label.text = str(mid)
+    ring = base('ellipses', Marker.LINE_STRIP)
+    ring.scale.x = 0.015
+    ring.color.r, ring.color.g, ring.color.b, ring.color.a = LANDMARK_COLOR
+    ring.points = [Point(float(x), float(y), 0.01) for x, y in ellipse_points(mean, cov)]
+    return [body, label, ring]
+
+
 class EkfSlamNode(object):
     """Holds every ROS contact of the EKF-SLAM node; the maths is in EkfSlamPipeline."""
 
@@ -239,28 +274,7 @@ class EkfSlamNode(object):
         self.pub_landmarks.publish(markers)
 
     def _landmark_markers(self, stamp, mid, mean, cov):
-        def base(ns, kind):
-            m = Marker()
-            m.header.stamp = stamp
-            m.header.frame_id = self.cfg['map_frame']
-            m.ns, m.id, m.type, m.action = ns, mid, kind, Marker.ADD
-            m.pose.orientation.w = 1.0
-            return m
-        body = base('landmarks', Marker.CYLINDER)
-        body.pose.position.x, body.pose.position.y, body.pose.position.z = mean[0], mean[1], 0.1
-        body.scale.x = body.scale.y = 0.12
-        body.scale.z = 0.2
-        body.color.r, body.color.g, body.color.b, body.color.a = 1.0, 0.1, 0.8, 1.0
-        label = base('labels', Marker.TEXT_VIEW_FACING)
-        label.pose.position.x, label.pose.position.y, label.pose.position.z = mean[0], mean[1], 0.35
-        label.scale.z = 0.15
-        label.color.r = label.color.g = label.color.b = label.color.a = 1.0
-        label.text = str(mid)
-        ring = base('ellipses', Marker.LINE_STRIP)
-        ring.scale.x = 0.015
-        ring.color.r, ring.color.g, ring.color.b, ring.color.a = 1.0, 0.1, 0.8, 1.0
-        ring.points = [Point(float(x), float(y), 0.01) for x, y in ellipse_points(mean, cov)]
-        return [body, label, ring]
+        return landmark_markers(stamp, self.cfg['map_frame'], mid, mean, cov)
 
     def spin(self):
         rospy.spin()
