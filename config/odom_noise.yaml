@@ -6,3 +6,4 @@ max_dt: 0.1            # s, cap of one integration step (SPEC)
 frame_id: odom_noise   # frame of /odomNoise
 child_frame_id: base_link
 reset_jump: 1.0        # s, a larger jump back in stamps restarts the integration
+start_at_first_odom: true   # start the noisy pose at the first /odom pose (0 on a Kobuki)

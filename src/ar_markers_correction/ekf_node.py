@@ -14,6 +14,10 @@ ROS Parameters (defaults in ``config/ekf.yaml``)
     ground truth and the noisy odometry in their own frames next to the estimate.
 ~path_period : float, 0.2
     Seconds between two poses appended to ``~path``; ``~path_max_length`` (int, 20000) caps it.
+~initial_pose_from_odom : bool, True
+    Start the filter (and restart it after a reset) at the pose of the first odometry message
+    instead of ``~initial_pose``: a Kobuki starts at 0 anyway; a simulator or a bag that starts
+    mid-run then starts the estimate where the odometry starts.
 ~filter_file : str, ''
     A Python file defining ``TurtlebotVelocityEkf``, ``VelocityIntegrator`` and/or
     ``TurtlebotEkfSlam`` (a student's practice); the classes found replace the package's.
@@ -64,6 +68,7 @@ NODE_DEFAULTS = {
     'path_period': 0.2,
     'path_max_length': 20000,
     'filter_file': '',
+    'initial_pose_from_odom': True,
 }
 FILTER_CLASS_NAMES = ('TurtlebotVelocityEkf', 'VelocityIntegrator', 'TurtlebotEkfSlam')
 
@@ -163,6 +168,16 @@ class EkfSlamNode(object):
         t = msg.header.stamp.to_sec()
         tw = msg.twist.twist
         with self.lock:
+            if self.cfg['initial_pose_from_odom'] and self.filter.t_odom is not None \
+                    and self.filter.t_odom - t > float(self.filter.params['reset_jump']):
+                self.filter.reset()       # a restart: begin again at this message's pose
+                self._report('reset', 'odometry at %.3f s' % t)
+            if self.cfg['initial_pose_from_odom'] and self.filter.t_odom is None:
+                q = msg.pose.pose.orientation
+                self.filter.params['initial_pose'] = [
+                    msg.pose.pose.position.x, msg.pose.pose.position.y,
+                    quaternion_to_yaw((q.x, q.y, q.z, q.w))]
+                self.filter.reset(count=False)
             status = self.filter.on_odom(t, [tw.linear.x, tw.linear.y, tw.angular.z])
             self._report(status, 'odometry at %.3f s' % t)
             if status in ('ok', 'first', 'reset'):

@@ -12,6 +12,10 @@ ROS Parameters (defaults in ``config/odom_noise.yaml``)
     Cap (s) of one integration step; dt comes from the message stamps.
 ~frame_id : str, 'odom_noise'
 ~child_frame_id : str, 'base_link'
+~start_at_first_odom : bool, True
+    Start the noisy pose at the pose of the first /odom message (after a reset too) instead
+    of the origin: on a Kobuki both are 0; with a simulator or a bag that starts mid-run the
+    noisy odometry and the truth then start together, as in the thesis' figures.
 ~reset_jump : float, 1.0
     A stamp jump backwards larger than this (s) restarts the integration (bag looped); a
     smaller one is an out-of-order message: dropped and counted.
@@ -28,12 +32,14 @@ Publishers
 """
 import random
 
+import numpy as np
 import rospy
 from nav_msgs.msg import Odometry
 
 from .odom_noise import OdomNoiseInjector, pose_covariance_6x6, twist_covariance_6x6
 from .ros_util import DropCounter, get_params
-from .transforms import yaw_to_quaternion
+from .transforms import (quaternion_to_yaw, se2_compose, se2_compose_jacobians,
+                         yaw_to_quaternion)
 
 DEFAULTS = {
     'sigma_v': 0.07,
@@ -43,6 +49,7 @@ DEFAULTS = {
     'frame_id': 'odom_noise',
     'child_frame_id': 'base_link',
     'reset_jump': 1.0,
+    'start_at_first_odom': True,
 }
 
 
@@ -58,6 +65,7 @@ class OdomNoiseNode(object):
         self.injector = OdomNoiseInjector(self.cfg['sigma_v'], self.cfg['sigma_w'], seed,
                                           self.cfg['max_dt'])
         self.drops = DropCounter('odomNoise')
+        self.origin = None         # SE(2) pose the integration starts from
         self.twist_cov = [float(v) for v in twist_covariance_6x6(self.cfg["sigma_v"], self.cfg["sigma_w"])]
         self.pub = rospy.Publisher('/odomNoise', Odometry, queue_size=50)
         self.sub = rospy.Subscriber('/odom', Odometry, self.on_odom, queue_size=100)
@@ -76,6 +84,12 @@ class OdomNoiseNode(object):
             self.drops.count('non_finite', '/odom at %.3f s has a non-finite twist or stamp: '
                              'dropped' % t)
             return
+        if self.origin is None or step.reset:
+            self.origin = np.zeros(3)
+            if self.cfg['start_at_first_odom']:
+                q = msg.pose.pose.orientation
+                self.origin = np.array([msg.pose.pose.position.x, msg.pose.pose.position.y,
+                                        quaternion_to_yaw((q.x, q.y, q.z, q.w))])
         if step.reset:
             rospy.logwarn('odomNoise: stamps jumped back %.1f s (bag restarted?): integration '
                           'restarted at the origin of %s', last - t, self.cfg['frame_id'])
@@ -83,10 +97,13 @@ class OdomNoiseNode(object):
         out.header.stamp = msg.header.stamp
         out.header.frame_id = self.cfg['frame_id']
         out.child_frame_id = self.cfg['child_frame_id']
-        out.pose.pose.position.x, out.pose.pose.position.y = step.x, step.y
+        pose = se2_compose(self.origin, step.pose)
+        out.pose.pose.position.x, out.pose.pose.position.y = float(pose[0]), float(pose[1])
         o = out.pose.pose.orientation
-        o.x, o.y, o.z, o.w = yaw_to_quaternion(step.yaw)
-        out.pose.covariance = [float(v) for v in pose_covariance_6x6(step.covariance)]
+        o.x, o.y, o.z, o.w = yaw_to_quaternion(pose[2])
+        _, jb = se2_compose_jacobians(self.origin, step.pose)
+        cov = jb.dot(step.covariance).dot(jb.T)
+        out.pose.covariance = [float(v) for v in pose_covariance_6x6(cov)]
         out.twist.twist.linear.x = step.v
         out.twist.twist.angular.z = step.w
         out.twist.covariance = self.twist_cov
