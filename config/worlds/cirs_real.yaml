@@ -44,7 +44,8 @@ accepted_ids: [16, 17, 18, 19, 20, 21, 22, 23]
 #      (west), 20 (south);
 #   2. the interior: east again (19), north (22), west towards 18, south towards 17, west,
 #      south, and east back to the start (19).
-# 14.3 m, ≈ 75 s at 0.2 m/s.  The lanes keep >= 0.3 m from the walls and the markers.
+# 14.3 m, ≈ 75 s at 0.2 m/s.  The driven path stays more than 0.25 m from the walls and more
+# than 0.3 m from the markers (test/test_simulator.py checks it).
 route:
   waypoints:
     - [1.60, 0.30]

@@ -42,7 +42,8 @@ accepted_ids: [16, 17, 18, 19, 20, 21, 22, 23, 24, 25]
 #      22 (south);
 #   2. the interior: east again (24), north (25), west towards 20, south towards 23, west,
 #      south, and east back to the start (24).
-# 14.7 m, ≈ 77 s at 0.2 m/s.  The lanes keep >= 0.3 m from the walls and the markers.
+# 14.7 m, ≈ 77 s at 0.2 m/s.  The driven path stays more than 0.25 m from the walls and more
+# than 0.3 m from the markers (test/test_simulator.py checks it).
 route:
   waypoints:
     - [1.60, 0.30]

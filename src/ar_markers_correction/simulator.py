@@ -51,13 +51,14 @@ import numpy as np
 import yaml
 
 from ar_markers_correction.calibration import (
-    DEFAULT_SIGMA_FLOOR, THESIS_POLY_X, THESIS_POLY_Z, CalibrationModel, poly2, poly23)
+    DEFAULT_SIGMA_FLOOR, DEFAULT_SIGMA_Y, THESIS_POLY_X, THESIS_POLY_X_DEV, THESIS_POLY_Z,
+    THESIS_POLY_Z_DEV, CalibrationModel, poly2, poly23)
 
 __all__ = [
     'WorldError', 'Marker', 'RobotModel', 'CameraModel', 'NoiseModel', 'World',
     'load_world', 'world_from_dict',
     'poly23', 'poly23_gradient', 'poly2', 'invert_correction', 'apply_correction',
-    'sigma_model', 'camera_mount_matrix', 'optical_positions', 'visibility',
+    'sigma_model', 'camera_mount_matrix', 'camera_position', 'optical_positions', 'visibility',
     'follow_route', 'simulate', 'SimRun',
     'FLAG_TRUE', 'FLAG_OUTLIER', 'FLAG_FALSE',
 ]
@@ -218,9 +219,9 @@ class NoiseModel(object):
     """
 
     def __init__(self, bias=False, poly_x=THESIS_POLY_X, poly_z=THESIS_POLY_Z, noise=False,
-                 sigma_x_poly2=(-0.0016, 0.00828, 0.0), sigma_z_poly2=(0.0009857, 0.006637, 0.0),
-                 sigma_y=0.01, sigma_floor=DEFAULT_SIGMA_FLOOR, outlier_probability=0.0, outlier_sigma=0.3,
-                 false_rate=0.0, false_ids=(30,)):
+                 sigma_x_poly2=THESIS_POLY_X_DEV, sigma_z_poly2=THESIS_POLY_Z_DEV,
+                 sigma_y=DEFAULT_SIGMA_Y, sigma_floor=DEFAULT_SIGMA_FLOOR,
+                 outlier_probability=0.0, outlier_sigma=0.3, false_rate=0.0, false_ids=(30,)):
         self.bias = bool(bias)
         self.poly_x = np.asarray(poly_x, dtype=float)
         self.poly_z = np.asarray(poly_z, dtype=float)
@@ -1123,8 +1124,9 @@ def simulate(world, seed=0, duration=None, laps=1, noise=None, bias=None,
         if len(ghost_frames):
             g = len(ghost_frames)
             half = 0.5 * cam.fov_horizontal
-            z = rng_false.uniform(max(cam.min_range, 0.3), cam.max_range, g)
-            x = np.tan(rng_false.uniform(-half, half, g)) * z
+            r = rng_false.uniform(max(cam.min_range, 0.3), cam.max_range, g)
+            bearing = rng_false.uniform(-half, half, g)
+            x, z = r * np.sin(bearing), r * np.cos(bearing)
             y = rng_false.uniform(-0.1, 0.1, g)
             gid = np.array(_draw_false_ids(nm, rng_false, g), dtype=int)
             ghost = np.column_stack([x, y, z])
