@@ -240,6 +240,14 @@ def test_two_laps_close_twice(cirs):
     assert run.meta['lap_done'] == pytest.approx(2 * one.meta['lap_done'], rel=0.05)
 
 
+def test_no_lap_limit_keeps_driving_for_the_duration(cirs):
+    one = sim.simulate(cirs, seed=1)
+    run = sim.simulate(cirs, seed=1, laps=None, duration=one.t[-1] + 10.0)
+    assert run.meta['laps'] is None and run.meta['lap_done'] is None
+    tail = run.t > one.t[-1] + 2.0
+    assert np.all(run.v[tail] > 0.05)                    # still driving the second lap
+
+
 def test_follow_route_rejects_bad_arguments(cirs):
     with pytest.raises(ValueError):
         sim.follow_route(cirs, laps=None, duration=None)

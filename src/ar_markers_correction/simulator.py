@@ -29,7 +29,10 @@ thesis' standard-deviation model (``poly2``) is then added to the measured
     sigma_z = poly2(sigma_z_poly2, |z|),  poly2(p, v) = p0 v^2 + p1 v + p2
 
 evaluated at the TRUE ``|x|, |z|`` and clamped below at ``sigma_floor_m``.
-The Gazebo world has neither bias nor noise (as in the thesis).
+The Gazebo world has neither bias nor noise (as in the thesis).  Optional gross
+errors (off by default): outliers (a genuine detection with an extra isotropic
+error) and false detections (an id reported where there is no marker), both
+flagged in ``SimRun.det_flag``.
 
 Everything here uses numpy and PyYAML only; no rospy.  Randomness comes from
 ``np.random.default_rng(seed)`` (through a ``SeedSequence``), so the same seed
@@ -47,6 +50,7 @@ Examples
 import math
 import os
 from collections import OrderedDict
+
 import numpy as np
 import yaml
 
