@@ -7,6 +7,7 @@
   <arg name="noise" default="true" doc="false: no odomNoise node, the EKF reads /odom"/>
   <arg name="seed" default="-1" doc="seed of the odometry noise"/>
   <arg name="correction" default="true" doc="false: the corrector's bias surfaces off"/>
+  <arg name="accepted_ids" default="[16, 17, 18, 19, 20, 21, 22, 23]" doc="ArUco ids the corrector keeps"/>
   <arg name="calibration_file" default="$(find ar_markers_correction)/config/calibration_thesis.yaml"/>
   <arg name="rviz" default="$(eval optenv('DISPLAY', '') != '')" doc="default: on when a display exists"/>
   <arg name="publish_tf" default="false" doc="EKF publishes map -> odom frame (REP 105)"/>
@@ -34,6 +35,7 @@
   <include file="$(find ar_markers_correction)/launch/dataGetter.launch">
     <arg name="correction" value="$(arg correction)"/>
     <arg name="calibration_file" value="$(arg calibration_file)"/>
+    <arg name="accepted_ids" value="$(arg accepted_ids)"/>
   </include>
   <include if="$(arg noise)" file="$(find ar_markers_correction)/launch/odomNoise.launch">
     <arg name="seed" value="$(arg seed)"/>
