@@ -18,8 +18,15 @@ deps:
 
 # A catkin workspace under build_ws/ (git-ignored) whose src/ links this repository.
 build: deps
-	@mkdir -p $(WS)/src && touch $(WS)/CATKIN_IGNORE
-	@ln -sfn $(CURDIR) $(WS)/src/ar_markers_correction
+	@mkdir -p $(WS)/src test-results && touch $(WS)/CATKIN_IGNORE
+	@# The package dir holds one link per top-level entry of the repository, not a link to
+	@# the repository itself: roslaunch and rospack walk package dirs following links, and a
+	@# link to the repo would reach build_ws/ again, without end.
+	@[ ! -L $(WS)/src/ar_markers_correction ] || rm $(WS)/src/ar_markers_correction
+	@mkdir -p $(WS)/src/ar_markers_correction
+	@for f in $$(ls -A $(CURDIR)); do case $$f in build_ws|.git) ;; \
+	    *) ln -sfn $(CURDIR)/$$f $(WS)/src/ar_markers_correction/$$f ;; esac; done
+	@find -L $(WS)/src/ar_markers_correction -maxdepth 1 -type l -delete 2>/dev/null || true
 	@cd $(WS) && catkin_make -DPYTHON_EXECUTABLE=$(PY) -DCATKIN_ENABLE_TESTING=ON \
 	    > $(WS)/catkin_make.log 2>&1 || { tail -40 $(WS)/catkin_make.log; exit 1; }
 	@echo "build: workspace $(WS) ready (source $(SETUP))"
