@@ -1,0 +1,353 @@
+#!/usr/bin/env python3
+"""rostest checker of rviz/ekf_slam.rviz (test/rviz.test): does rviz really draw the landmarks?
+
+rviz (started by launch/rviz.launch under a virtual X display) is looked at from outside:
+``import -window root`` screenshots of the X screen are searched for pixels of the landmark
+colour of ``ekf_node.landmark_markers`` (magenta, 1.0 0.1 0.8).
+
+1. Before anything is published: the 3-D view must be on the screen (its background colour
+   fills a large rectangle) and hold no landmark-coloured pixels.
+2. After the thesis' CIRS landmarks are published on /turtlebotEKF/landmarks (frame map),
+   landmark-coloured pixels must appear, at each landmark's place in the top-down view
+   (computed from the view's centre and scale in the .rviz file), and nowhere else.
+3. Then the rest of the thesis' view is published (ground truth /odom, noisy odometry
+   /odomNoise, EKF pose and path, corrected detections on /correctedPosition, turned into
+   markers by corrected_markers_viz): the detections' colour must show up near the robot.
+   That screenshot is the test's artefact: ``~output_dir``/rviz_screenshot.png.
+
+Parameters: ~output_dir (str, required), ~rviz_config (str, the .rviz file, for the view),
+~timeout (float, 60 s, per wait), ~min_pixels (int, 50).
+"""
+import math
+import os
+import subprocess
+import sys
+import time
+import unittest
+
+import numpy as np
+import rospy
+import rostest
+import tf2_ros
+import yaml
+from geometry_msgs.msg import PoseStamped, TransformStamped
+from nav_msgs.msg import Odometry, Path
+from visualization_msgs.msg import MarkerArray
+
+from ar_markers_correction.ekf_node import LANDMARK_COLOR, landmark_markers
+from ar_markers_correction.msg import BetterPoints, PointArray
+from ar_markers_correction.transforms import yaw_to_quaternion
+
+PKG = 'ar_markers_correction'
+# the thesis' real arena at CIRS (SPEC.md): ArUco id -> (x, y) in metres
+CIRS_LANDMARKS = {20: (0.13, 0.0), 17: (1.23, 0.60), 19: (2.76, 0.76), 18: (1.04, 1.87),
+                  21: (0.0, 2.68), 22: (2.45, 2.73)}
+BACKGROUND_MIN_PIXELS = 200000      # the 3-D view is ~1000 x 900 px of background colour
+DETECTION_RGB = (255, 217, 0)       # corrected_viz_node's default sphere colour (1, 0.85, 0)
+
+
+# -- pixels --------------------------------------------------------------------------------
+def screenshot(path):
+    """Screenshot of the whole X screen into ``path`` (PNG); returns it as an RGB uint8 array."""
+    subprocess.check_call(['import', '-window', 'root', path], timeout=30)
+    ppm = subprocess.check_output(['convert', path, '-depth', '8', 'ppm:-'], timeout=30)
+    return read_ppm(ppm)
+
+
+def read_ppm(data):
+    """RGB array (h, w, 3) of a binary PPM (P6, maxval 255)."""
+    fields, pos = [], 0
+    while len(fields) < 4:
+        while data[pos:pos + 1].isspace():
+            pos += 1
+        if data[pos:pos + 1] == b'#':
+            pos = data.index(b'\n', pos) + 1
+            continue
+        end = pos
+        while not data[end:end + 1].isspace():
+            end += 1
+        fields.append(data[pos:end])
+        pos = end
+    if fields[0] != b'P6' or int(fields[3]) != 255:
+        raise ValueError('not an 8-bit P6 PPM')
+    w, h = int(fields[1]), int(fields[2])
+    return np.frombuffer(data[pos + 1:pos + 1 + w * h * 3], np.uint8).reshape(h, w, 3)
+
+
+def colour_mask(img, rgb):
+    """Pixels of the hue of ``rgb`` (a saturated colour), whatever the shading: each channel
+    of the pixel, divided by its brightest channel, within 0.25 of the colour's, and bright
+    enough (brightest channel >= 90)."""
+    img = img.astype(float)
+    peak = img.max(axis=2)
+    ref = np.asarray(rgb, float) / max(rgb)
+    norm = img / np.maximum(peak, 1.0)[..., None]
+    return (peak >= 90) & (np.abs(norm - ref[None, None, :]).max(axis=2) <= 0.25)
+
+
+def landmark_mask(img):
+    return colour_mask(img, [255 * c for c in LANDMARK_COLOR[:3]])
+
+
+def view_rectangle(img, background):
+    """(x0, y0, x1, y1, n) bounding box of the pixels of exactly the background colour."""
+    ys, xs = np.nonzero(np.all(img == np.asarray(background, np.uint8)[None, None, :], axis=2))
+    if len(xs) == 0:
+        return None
+    return xs.min(), ys.min(), xs.max(), ys.max(), len(xs)
+
+
+class TopDownView(object):
+    """Map coordinates -> screen pixels of rviz's TopDownOrtho view (Angle 0: +x right, +y up)."""
+
+    def __init__(self, rviz_file):
+        with open(rviz_file) as f:
+            cfg = yaml.safe_load(f)
+        manager = cfg['Visualization Manager']
+        view = manager['Views']['Current']
+        if view['Class'] != 'rviz/TopDownOrtho' or abs(float(view.get('Angle', 0))) > 1e-6:
+            raise ValueError('%s: the check needs a TopDownOrtho view with Angle 0' % rviz_file)
+        self.scale = float(view['Scale'])
+        self.x, self.y = float(view['X']), float(view['Y'])
+        self.background = [int(v) for v in manager['Global Options']['Background Color'].split(';')]
+        self.centre = None
+
+    def locate(self, img):
+        rect = view_rectangle(img, self.background)
+        if rect is None or rect[4] < BACKGROUND_MIN_PIXELS:
+            return None
+        x0, y0, x1, y1, _ = rect
+        # rviz's ortho camera looks at the middle of its render widget
+        self.centre = ((x0 + x1 + 1) / 2.0, (y0 + y1 + 1) / 2.0)
+        return rect
+
+    def pixel(self, x, y):
+        return (self.centre[0] + self.scale * (x - self.x), self.centre[1] - self.scale * (y - self.y))
+
+
+def pixels_near(mask, u, v, radius):
+    ys, xs = np.nonzero(mask)
+    return int(np.sum((xs - u) ** 2 + (ys - v) ** 2 <= radius ** 2))
+
+
+# -- the fake scene -------------------------------------------------------------------------
+def landmark_array(stamp, landmarks):
+    arr = MarkerArray()
+    for i, (mid, (x, y)) in enumerate(sorted(landmarks.items())):
+        s = 0.04 + 0.015 * i                    # a different ellipse for each landmark
+        cov = np.array([[s * s, 0.3 * s * s], [0.3 * s * s, 0.6 * s * s]])
+        arr.markers.extend(landmark_markers(stamp, 'map', mid, (x, y), cov))
+    return arr
+
+
+def robot_track(n=60):
+    """Ground truth (x, y, yaw) of a lap around the arena, and a drifting noisy odometry."""
+    truth, noisy = [], []
+    for k in range(n):
+        a = 1.6 * math.pi * k / (n - 1) - 0.5 * math.pi
+        x, y, yaw = 1.4 + 0.85 * math.cos(a), 1.35 + 0.85 * math.sin(a), a + 0.5 * math.pi
+        truth.append((x, y, yaw))
+        d = k / float(n - 1)
+        noisy.append((x + 0.25 * d * math.sin(3 * a), y - 0.35 * d, yaw + 0.3 * d))
+    return truth, noisy
+
+
+def odometry(stamp, frame, pose, cov_xy=0.0, cov_yaw=0.0):
+    msg = Odometry()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame
+    msg.child_frame_id = 'base_link'
+    msg.pose.pose.position.x, msg.pose.pose.position.y = pose[0], pose[1]
+    o = msg.pose.pose.orientation
+    o.x, o.y, o.z, o.w = yaw_to_quaternion(pose[2])
+    cov = [0.0] * 36
+    cov[0], cov[1], cov[6], cov[7] = cov_xy, 0.4 * cov_xy, 0.4 * cov_xy, 0.5 * cov_xy
+    cov[14] = cov[21] = cov[28] = 1e-9
+    cov[35] = cov_yaw
+    msg.pose.covariance = cov
+    return msg
+
+
+def static_tf(stamp, parent, child, x=0.0, y=0.0, yaw=0.0):
+    t = TransformStamped()
+    t.header.stamp = stamp
+    t.header.frame_id, t.child_frame_id = parent, child
+    t.transform.translation.x, t.transform.translation.y = x, y
+    r = t.transform.rotation
+    r.x, r.y, r.z, r.w = yaw_to_quaternion(yaw)
+    return t
+
+
+def detections(stamp, robot, landmarks, max_range=1.6):
+    """PointArray (base_link) of the landmarks within range in front of the robot."""
+    out = PointArray()
+    c, s = math.cos(robot[2]), math.sin(robot[2])
+    for mid, (lx, ly) in sorted(landmarks.items()):
+        dx, dy = lx - robot[0], ly - robot[1]
+        bx, by = c * dx + s * dy, -s * dx + c * dy
+        if bx <= 0.2 or math.hypot(bx, by) > max_range or abs(math.atan2(by, bx)) > 0.6:
+            continue
+        p = BetterPoints()
+        p.id = mid
+        for field, vec in ((p.position, (bx + 0.04, by - 0.03, 0.15)), (p.deviation, (0.01, 0.01, 0.02))):
+            field.header.stamp = stamp
+            field.header.frame_id = 'base_link'
+            field.point.x, field.point.y, field.point.z = vec
+        out.points.append(p)
+    return out
+
+
+# -- the test -------------------------------------------------------------------------------
+class RvizDrawsTheMap(unittest.TestCase):
+    """The three steps run in order (unittest sorts the names) and share the screen state."""
+    view = None
+
+    @classmethod
+    def setUpClass(cls):
+        rospy.init_node('check_rviz')
+        # realpath: in the workspace test-results/ is a link, dangling after a clean
+        cls.out = os.path.realpath(rospy.get_param('~output_dir'))
+        cls.timeout = float(rospy.get_param('~timeout', 60.0))
+        cls.min_pixels = int(rospy.get_param('~min_pixels', 50))
+        cls.view = TopDownView(rospy.get_param('~rviz_config'))
+        if not os.path.isdir(cls.out):
+            os.makedirs(cls.out)
+        cls.pub_landmarks = rospy.Publisher('/turtlebotEKF/landmarks', MarkerArray, queue_size=1,
+                                            latch=True)
+        cls.pub_pose = rospy.Publisher('/turtlebotEKF/pose', Odometry, queue_size=10, latch=True)
+        cls.pub_path = rospy.Publisher('/turtlebotEKF/path', Path, queue_size=1, latch=True)
+        cls.pub_odom = rospy.Publisher('/odom', Odometry, queue_size=100)
+        cls.pub_noise = rospy.Publisher('/odomNoise', Odometry, queue_size=100)
+        cls.pub_points = rospy.Publisher('/correctedPosition', PointArray, queue_size=10)
+        cls.tf = tf2_ros.StaticTransformBroadcaster()
+        cls.step = 0
+
+    def shot(self, name):
+        path = os.path.join(self.out, name)
+        return screenshot(path)
+
+    def wait_for(self, what, condition, period=1.0):
+        """Poll ``condition()`` (returns a value or None) until it holds or ~timeout passes."""
+        deadline = time.time() + self.timeout
+        while not rospy.is_shutdown():
+            value = condition()
+            if value is not None:
+                return value
+            if time.time() > deadline:
+                self.fail('timed out (%.0f s) waiting for %s' % (self.timeout, what))
+            time.sleep(period)
+        self.fail('shut down while waiting for %s' % what)
+
+    def test_1_empty_view_has_no_landmark_colour(self):
+        if not os.environ.get('DISPLAY'):
+            self.fail('no DISPLAY: run the rostest under xvfb-run (see .ci/test_all)')
+        # rviz subscribes to the landmarks once it has loaded the configuration
+        self.wait_for('rviz to subscribe to /turtlebotEKF/landmarks',
+                      lambda: True if self.pub_landmarks.get_num_connections() > 0 else None, 0.2)
+        t0 = time.time()
+
+        def view_drawn():
+            img = self.shot('rviz_screenshot_empty.png')
+            return img if self.view.locate(img) is not None else None
+        img = self.wait_for('rviz to draw its 3-D view', view_drawn)
+        time.sleep(2.0)                                  # a few more frames of nothing
+        img = self.shot('rviz_screenshot_empty.png')
+        rect = self.view.locate(img)
+        n = int(landmark_mask(img).sum())
+        rospy.loginfo('check_rviz: 3-D view %s after %.1f s; landmark-coloured pixels without '
+                      'landmarks: %d', rect, time.time() - t0, n)
+        self.assertIsNotNone(rect, '3-D view lost')
+        self.assertLessEqual(n, 5, 'landmark colour on the screen before any landmark: %d px' % n)
+
+    def test_2_landmarks_drawn_in_place(self):
+        stamp = rospy.Time.now()
+        self.tf.sendTransform([static_tf(stamp, 'map', 'odom'), static_tf(stamp, 'map', 'odom_noise')])
+        self.pub_landmarks.publish(landmark_array(stamp, CIRS_LANDMARKS))
+        t0 = time.time()
+
+        def drawn():
+            img = self.shot('rviz_screenshot_landmarks.png')
+            return img if landmark_mask(img).sum() > self.min_pixels else None
+        self.wait_for('landmark-coloured pixels', drawn)
+        time.sleep(1.0)
+        img = self.shot('rviz_screenshot_landmarks.png')
+        self.assertIsNotNone(self.view.locate(img), '3-D view not found')
+        mask = landmark_mask(img)
+        total = int(mask.sum())
+        near = {}
+        for mid, (x, y) in CIRS_LANDMARKS.items():
+            u, v = self.view.pixel(x, y)
+            near[mid] = pixels_near(mask, u, v, 0.08 * self.view.scale)   # cylinder: 0.06 m radius
+        # everything landmark-coloured lies within a landmark's ellipse (largest: ~0.3 m)
+        ys, xs = np.nonzero(mask)
+        dist = np.full(len(xs), np.inf)
+        for x, y in CIRS_LANDMARKS.values():
+            u, v = self.view.pixel(x, y)
+            dist = np.minimum(dist, np.hypot(xs - u, ys - v))
+        stray = int(np.sum(dist > 0.4 * self.view.scale))
+        rospy.loginfo('check_rviz: landmarks drawn after %.1f s: %d landmark-coloured pixels, '
+                      'per landmark (within 0.08 m of its place) %s, stray %d', time.time() - t0,
+                      total, dict(sorted(near.items())), stray)
+        self.assertGreater(total, self.min_pixels)
+        for mid, n in near.items():
+            self.assertGreaterEqual(n, 20, 'landmark %d not drawn at its place: %d px (%s)'
+                                    % (mid, n, near))
+        self.assertLessEqual(stray, 0.02 * total, '%d of %d landmark-coloured pixels far from '
+                             'every landmark' % (stray, total))
+
+    def test_3_full_view(self):
+        truth, noisy = robot_track()
+        robot = truth[-1]
+        stamp = rospy.Time.now()
+        self.tf.sendTransform([static_tf(stamp, 'map', 'odom'), static_tf(stamp, 'map', 'odom_noise'),
+                               static_tf(stamp, 'odom', 'base_link', *robot),
+                               static_tf(stamp, 'base_link', 'camera_aruco', 0.1, 0.0, 0.0)])
+        rospy.sleep(0.5)
+        path = Path()
+        path.header.stamp, path.header.frame_id = stamp, 'map'
+        for k, (x, y, yaw) in enumerate(truth):
+            stamp = rospy.Time.now()
+            e = 0.03 * math.sin(0.7 * k)
+            self.pub_odom.publish(odometry(stamp, 'odom', (x, y, yaw)))
+            self.pub_noise.publish(odometry(stamp, 'odom_noise', noisy[k]))
+            ps = PoseStamped()
+            ps.header = path.header
+            ps.pose = odometry(stamp, 'map', (x + e, y - e, yaw)).pose.pose
+            path.poses.append(ps)
+            rospy.sleep(0.03)
+        self.pub_path.publish(path)
+        self.pub_pose.publish(odometry(rospy.Time.now(), 'map', (robot[0] + 0.02, robot[1] - 0.02,
+                                                                 robot[2]), 0.004, 0.02))
+        seen = detections(rospy.Time.now(), robot, CIRS_LANDMARKS)
+        self.assertTrue(seen.points, 'the fake robot sees no landmark: fix the scene')
+
+        def drawn():
+            self.pub_points.publish(detections(rospy.Time.now(), robot, CIRS_LANDMARKS))
+            img = self.shot('rviz_screenshot.png')
+            n = int(colour_mask(img, DETECTION_RGB).sum())
+            return (img, n) if n > 20 else None
+        t0 = time.time()
+        img, n = self.wait_for('the corrected detections (corrected_markers_viz) to be drawn', drawn)
+        for _ in range(3):       # a steady stream, as the corrector gives, for the final picture
+            self.pub_points.publish(detections(rospy.Time.now(), robot, CIRS_LANDMARKS))
+            rospy.sleep(0.3)
+        img = self.shot('rviz_screenshot.png')
+        self.view.locate(img)
+        mask = colour_mask(img, DETECTION_RGB)
+        c, s = math.cos(robot[2]), math.sin(robot[2])
+        near = {}
+        for p in seen.points:
+            bx, by = p.position.point.x, p.position.point.y
+            u, v = self.view.pixel(robot[0] + c * bx - s * by, robot[1] + s * bx + c * by)
+            near[p.id] = pixels_near(mask, u, v, 0.06 * self.view.scale)
+        rospy.loginfo('check_rviz: detections drawn after %.1f s: %d detection-coloured pixels, '
+                      'per detection %s; landmark-coloured %d; screenshot %s', time.time() - t0,
+                      int(mask.sum()), near, int(landmark_mask(img).sum()),
+                      os.path.join(self.out, 'rviz_screenshot.png'))
+        for mid, k in near.items():
+            self.assertGreaterEqual(k, 15, 'detection %d not drawn at its place (%s)' % (mid, near))
+        self.assertGreater(int(landmark_mask(img).sum()), self.min_pixels, 'landmarks gone')
+
+
+if __name__ == '__main__':
+    rostest.rosrun(PKG, 'check_rviz', RvizDrawsTheMap, sys.argv)
