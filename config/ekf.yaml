@@ -10,8 +10,8 @@ filter_file: ''                # a student's filter classes (practice/); '' = th
 
 # velocity filter, state [vx, vy, w]
 velocity_P0: 0.05                        # initial variance
-velocity_Q: [0.02, 0.02, 0.02]           # random-walk intensity, (m/s^2)^2 s and (rad/s^2)^2 s
-velocity_R: [0.0049, 0.0049, 0.0036]     # twist variance: σv = 0.07 m/s, σw = 0.06 rad/s
+velocity_Q: [100.0, 100.0, 100.0]        # random walk of [vx, vy, w]; thesis 0.02 lags (ekf_pipeline)
+velocity_R: [0.0049, 0.0001, 0.0036]     # twist variance: σv 0.07 m/s, σvy 0.01, σw 0.06 rad/s
 # integrator, state [Δx, Δy, Δψ]
 integrator_P0: 1.0e-8                    # thesis: 0.001 (see ekf_pipeline "Process noise")
 integrator_noise: twist                  # twist | thesis

@@ -32,6 +32,18 @@ of the integral of the raw twist. ``integrator_noise: twist`` (the default) ther
 the measured twist, and ``integrator_P0`` is ~0. ``integrator_noise: thesis`` restores the
 thesis' choice (with ``integrator_P0: 0.001``) for comparisons.
 
+How much the velocity filter smooths (a decision, measured)
+-----------------------------------------------------------
+The twist noise of the Kobuki (and of odomNoise) is white per message, so smoothing it does
+not make the integrated increments any better — the sum of the raw samples already is the
+best displacement — it only adds lag, and the lag is a bias no covariance accounts for. With
+the thesis' ``Q = 0.02·I`` the filter lags ~0.5 s: on the bundled ``cirs_real`` run the yaw is
+0.15 rad behind at the first turn, the χ² gate then rejects every marker and the filter never
+recovers (ATE 0.31 m, 744 of 970 markers gated). ``velocity_Q = 100`` (gain ≈ 0.9 at 50 Hz)
+keeps the structure and removes the lag: ATE 0.021 m, no marker gated. ``velocity_R`` is the
+injected noise (σv 0.07 m/s, σw 0.06 rad/s) and 0.01 m/s sideways for wheel slip (the Kobuki
+cannot move sideways; its odometry says vy = 0).
+
 Timing rules (what happens to messages out of order)
 ----------------------------------------------------
 * odometry older than or equal to the last one: dropped and counted (``odom_stale``);
@@ -44,6 +56,7 @@ Timing rules (what happens to messages out of order)
 
 Every decision lands in :attr:`counters`; the node turns them into throttled log lines.
 """
+import copy
 import math
 from collections import OrderedDict
 
@@ -56,8 +69,8 @@ from .transforms import se2_compose, se2_compose_jacobians
 DEFAULTS = OrderedDict([
     # velocity filter (state [vx, vy, w]); thesis: P0 = 0.05 I, Q = 0.02 I, R = 0.001 I
     ('velocity_P0', 0.05),              # initial variance, (m/s)^2 and (rad/s)^2
-    ('velocity_Q', [0.02, 0.02, 0.02]),  # random-walk intensity of [vx, vy, w]
-    ('velocity_R', [0.0049, 0.0049, 0.0036]),  # variance of the odometry twist (σ 0.07, 0.06)
+    ('velocity_Q', [100.0, 100.0, 100.0]),  # random-walk intensity of [vx, vy, w] (thesis: 0.02)
+    ('velocity_R', [0.0049, 1e-4, 0.0036]),  # twist variance: σv 0.07, σvy 0.01, σw 0.06
     # integrator: x = [Δx, Δy, Δψ], thesis P0 = 0.001 I
     ('integrator_P0', 1e-8),            # thesis: 0.001 (see "Process noise" above)
     ('integrator_noise', 'twist'),      # 'twist' or 'thesis' (see "Process noise" above)
@@ -122,7 +135,9 @@ class EkfSlamPipeline(object):
         p = self.params
         C = self._classes
         self.velocity = C['TurtlebotVelocityEkf'](np.zeros(3), np.eye(3) * float(p['velocity_P0']))
-        self.integrator = self._new_integrator()
+        self.integrator = self._new_integrator()   # increments since the last SLAM step
+        self.committed = self._new_integrator()    # ... of the pieces no frame can need
+        self.segments = []                         # (start, end, velocity) pieces since
         x0 = np.asarray(p['initial_pose'], dtype=float)
         P0 = np.diag(np.asarray(p['initial_pose_sigma'], dtype=float) ** 2)
         self.slam = C['TurtlebotEkfSlam'](x0.copy(), P0)
@@ -173,16 +188,33 @@ class EkfSlamPipeline(object):
         return status
 
     def _integrate(self, stamp):
-        """Integrate the filtered velocity from ``t_integrated`` to ``stamp``."""
+        """Integrate the filtered velocity from ``t_integrated`` to ``stamp``.
+
+        The piece is also kept in :attr:`segments` (start, end, velocity) so that a marker
+        frame stamped inside it can later be applied at its own stamp (see
+        :meth:`_predict_slam_to`). Pieces older than ``max_marker_age`` behind the newest
+        odometry can no longer be needed and are folded into :attr:`committed`.
+        """
         if self.t_integrated is None or stamp <= self.t_integrated:
             return
-        dt = min(stamp - self.t_integrated, float(self.params['max_dt']))
+        seg = (self.t_integrated, stamp, self.velocity.get_x())
+        self._integrate_piece(self.integrator, seg[0], seg[1], seg[2])
+        self.segments.append(seg)
+        self.t_integrated = stamp
+        horizon = stamp - float(self.params['max_marker_age'])
+        while self.segments and self.segments[0][1] < horizon:
+            a, b, v = self.segments.pop(0)
+            self._integrate_piece(self.committed, a, b, v)
+
+    def _integrate_piece(self, integ, a, b, v):
+        dt = min(b - a, float(self.params['max_dt']))
+        if dt <= 0.0:
+            return
         if self.params['integrator_noise'] == 'thesis':
             Q = np.diag(np.diag(self.velocity.get_P()))
         else:
             Q = np.diag(self.params['velocity_R']) * (2.0 / dt) ** 2
-        self.integrator.prediction(dt, self.velocity.get_x(), Q * float(self.params['integrator_Q_scale']))
-        self.t_integrated = stamp
+        integ.prediction(dt, v, Q * float(self.params['integrator_Q_scale']))
 
     # -- markers -------------------------------------------------------------------------
     def on_markers(self, stamp, markers):
@@ -209,18 +241,36 @@ class EkfSlamPipeline(object):
         if self.t_odom - stamp > float(self.params['max_marker_age']):
             self.counters['markers_too_old'] += 1
             return 'too_old'
+        if self.segments and stamp < self.segments[0][0]:
+            self.counters['markers_too_old'] += 1   # its increments are already folded
+            return 'too_old'
         self.counters['frames'] += 1
         self.t_frame = stamp
-        self._integrate(stamp)
-        self._predict_slam()
+        self._integrate(stamp)          # a frame newer than the odometry: extrapolate
+        self._predict_slam_to(stamp)
         self._apply(stamp, markers)
         return 'ok'
 
-    def _predict_slam(self):
-        u = self.integrator.get_x()
-        Q = self.integrator.get_P()
-        self.slam.prediction(0.0, u, Q)
-        self.integrator = self._new_integrator()
+    def _predict_slam_to(self, stamp):
+        """Move the SLAM filter to ``stamp`` with the increments up to it, exactly.
+
+        Odometry newer than the frame (it arrived first: the corrector's latency) is
+        integrated again, from ``stamp`` on, into the fresh integrator, so nothing is
+        counted twice or lost.
+        """
+        upto = copy.deepcopy(self.committed)
+        rest = self._new_integrator()
+        kept = []
+        for a, b, v in self.segments:
+            if a < stamp:
+                self._integrate_piece(upto, a, min(b, stamp), v)
+            if b > stamp:
+                self._integrate_piece(rest, max(a, stamp), b, v)
+                kept.append((max(a, stamp), b, v))
+        self.slam.prediction(0.0, upto.get_x(), upto.get_P())
+        self.integrator = rest
+        self.committed = self._new_integrator()
+        self.segments = kept
 
     def _new_integrator(self):
         """A fresh integrator (x = 0, P = integrator_P0 · I), the thesis' reset."""
