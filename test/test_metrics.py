@@ -85,6 +85,14 @@ def test_constant_offset_gives_the_offset_raw_and_zero_aligned():
     assert (al['alignment']['tx'], al['alignment']['ty']) == (pytest.approx(-0.3), pytest.approx(-0.4))
 
 
+def test_error_stats_closed_form():
+    s = metrics.error_stats([1.0, 2.0, 3.0, 10.0])
+    assert s['rmse'] == pytest.approx(math.sqrt(114.0 / 4.0))
+    assert (s['mean'], s['median'], s['min'], s['max'], s['n']) == (4.0, 2.5, 1.0, 10.0, 4)
+    assert s['std'] == pytest.approx(math.sqrt((9 + 4 + 1 + 36) / 4.0))
+    assert math.isnan(metrics.error_stats([])['rmse']) and metrics.error_stats([])['n'] == 0
+
+
 # -- association -----------------------------------------------------------------------------
 
 def test_interpolation_is_exact_for_linear_motion_with_yaw_through_pi():
@@ -208,6 +216,9 @@ def test_relative_pairs_tolerance_and_ties():
     assert list(zip(i, j)) == [(0, 1), (1, 4), (2, 4), (3, 4)]
     i, j = metrics.relative_pairs([0.0, 1.05, 1.2], 1.0, rel_tol=0.01)
     assert i.size == 0
+    # equally far below and above the target: the earlier sample (numpy's argmin, as evo)
+    i, j = metrics.relative_pairs([0.0, 0.75, 1.25], 1.0, rel_tol=0.25)
+    assert list(zip(i, j)) == [(0, 1)]
 
 
 # -- NEES ------------------------------------------------------------------------------------
