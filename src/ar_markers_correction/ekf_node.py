@@ -204,7 +204,8 @@ class EkfSlamNode(object):
             self._report(status, 'marker frame at %.3f s' % stamp.to_sec())
             if status == 'ok':
                 self._publish_map(stamp)
-                self._publish_pose(stamp)
+                # the corrected pose is the one at the newest odometry, not at the image
+                self._publish_pose(rospy.Time.from_sec(self.filter.t_integrated))
 
     def _report(self, status, what):
         messages = {
