@@ -33,6 +33,7 @@ from rosgraph_msgs.msg import Log
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ar_markers_correction.msg import PointArray
+from rostest_helpers import wait_for_publisher_connections, wait_for_subscriber_on_node
 
 NODE = '/ar_marker_corrector'
 # SPEC "Corrector node"
@@ -130,8 +131,9 @@ class TestCorrectorNode(unittest.TestCase):
                                     queue_size=100)
         self.rosout = rospy.Subscriber('/rosout', Log, self._on_log, queue_size=100)
         self.pub = rospy.Publisher('/ar_detector/ar_markers', MarkerArray, queue_size=100)
-        self._wait(lambda: self.pub.get_num_connections() > 0 and self.sub.get_num_connections() > 0,
-                   20.0, 'the corrector to connect to /ar_detector/ar_markers and /correctedPosition')
+        wait_for_publisher_connections(self.pub)
+        wait_for_subscriber_on_node(NODE, '/correctedPosition')
+        wait_for_subscriber_on_node(NODE, '/rosout')   # the no-tf warning must reach us
 
     def _on_out(self, msg):
         with self.lock:
