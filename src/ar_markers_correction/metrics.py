@@ -666,7 +666,7 @@ def map_error(estimate, truth, trajectory_alignment=None, probability=0.95):
     estimate : dict
         ``id -> (mean (2,), covariance (2, 2) or None)`` (a tuple), or ``id -> mean``.
     truth : dict
-        ``id -> position``, (2,) or (3,) (z ignored).
+        ``id -> position``, (2,) or (3,) (z ignored), or ``id -> (position, covariance)``.
     trajectory_alignment : tuple (theta, translation), optional
         The trajectory's SE(2) alignment (:func:`ate` with ``align=True``), applied to the
         estimated landmarks for ``rmse_trajectory_aligned``.
@@ -697,7 +697,7 @@ def map_error(estimate, truth, trajectory_alignment=None, probability=0.95):
     if not matched:
         return out
     e_xy = np.array([_landmark_mean(est_by[i]) for i in matched])
-    t_xy = np.array([np.asarray(true_by[i], dtype=float).reshape(-1)[:2] for i in matched])
+    t_xy = np.array([_landmark_mean(true_by[i]) for i in matched])
     err = np.hypot(*(e_xy - t_xy).T)
     out['rmse_raw'] = float(np.sqrt(np.mean(err ** 2)))
     if trajectory_alignment is not None:
@@ -722,16 +722,21 @@ def map_error(estimate, truth, trajectory_alignment=None, probability=0.95):
     return out
 
 
+def _is_mean_and_cov(value):
+    """True for a map entry ``(mean, cov)``; False for a bare position like ``(x, y)``."""
+    return isinstance(value, tuple) and len(value) == 2 and np.ndim(value[0]) >= 1
+
+
 def _landmark_mean(value):
     """(2,) position of a map entry: ``(mean, cov)`` or a bare position."""
-    if isinstance(value, tuple) and len(value) == 2:
+    if _is_mean_and_cov(value):
         value = value[0]
     return np.asarray(value, dtype=float).reshape(-1)[:2]
 
 
 def _landmark_covariance(value):
     """(2, 2) covariance of a map entry ``(mean, cov)``, or None."""
-    if isinstance(value, tuple) and len(value) == 2 and value[1] is not None:
+    if _is_mean_and_cov(value) and value[1] is not None:
         return np.asarray(value[1], dtype=float).reshape(2, 2)
     return None
 
