@@ -89,12 +89,34 @@ def landmark_mask(img):
     return colour_mask(img, [255 * c for c in LANDMARK_COLOR[:3]])
 
 
-def view_rectangle(img, background):
-    """(x0, y0, x1, y1, n) bounding box of the pixels of exactly the background colour."""
-    ys, xs = np.nonzero(np.all(img == np.asarray(background, np.uint8)[None, None, :], axis=2))
-    if len(xs) == 0:
+def longest_run(flags, max_gap=12):
+    """(first, last) of the longest run of True in a 1-D boolean array, bridging gaps of at
+    most ``max_gap`` False (the grid lines across the view); None when all False."""
+    idx = np.flatnonzero(flags)
+    if len(idx) == 0:
         return None
-    return xs.min(), ys.min(), xs.max(), ys.max(), len(xs)
+    breaks = np.flatnonzero(np.diff(idx) > max_gap + 1)
+    starts = np.concatenate([[0], breaks + 1])
+    ends = np.concatenate([breaks, [len(idx) - 1]])
+    k = int(np.argmax(idx[ends] - idx[starts]))
+    return int(idx[starts[k]]), int(idx[ends[k]])
+
+
+def view_rectangle(img, background):
+    """(x0, y0, x1, y1, n): the 3-D view, the block of rows and columns mostly (> 50 %) of
+    exactly the background colour, and the number n of background pixels in it; or None."""
+    bg = np.all(img == np.asarray(background, np.uint8)[None, None, :], axis=2)
+    cols = longest_run(bg.mean(axis=0) > 0.5)           # the view is most of the height
+    if cols is None:
+        return None
+    rows = longest_run(bg[:, cols[0]:cols[1] + 1].mean(axis=1) > 0.5)
+    if rows is None:
+        return None
+    cols2 = longest_run(bg[rows[0]:rows[1] + 1, :].mean(axis=0) > 0.5)
+    if cols2 is None:
+        return None
+    (x0, x1), (y0, y1) = cols2, rows
+    return x0, y0, x1, y1, int(bg[y0:y1 + 1, x0:x1 + 1].sum())
 
 
 class TopDownView(object):
@@ -140,15 +162,24 @@ def landmark_array(stamp, landmarks):
     return arr
 
 
-def robot_track(n=60):
-    """Ground truth (x, y, yaw) of a lap around the arena, and a drifting noisy odometry."""
-    truth, noisy = [], []
-    for k in range(n):
-        a = 1.6 * math.pi * k / (n - 1) - 0.5 * math.pi
-        x, y, yaw = 1.4 + 0.85 * math.cos(a), 1.35 + 0.85 * math.sin(a), a + 0.5 * math.pi
-        truth.append((x, y, yaw))
-        d = k / float(n - 1)
-        noisy.append((x + 0.25 * d * math.sin(3 * a), y - 0.35 * d, yaw + 0.3 * d))
+def robot_track(step=0.05):
+    """Ground truth (x, y, yaw) of a clockwise lap of the arena, ending at (0.7, 1.2) facing
+    +y (landmarks 18 and 21 in view), and the noisy odometry: the same lap, turned and
+    stretched more and more about its start, as odometry drifts."""
+    corners = [(0.7, 2.2), (2.2, 2.2), (2.2, 0.4), (0.7, 0.4), (0.7, 1.2)]
+    truth = []
+    for (x0, y0), (x1, y1) in zip(corners[:-1], corners[1:]):
+        n = int(round(math.hypot(x1 - x0, y1 - y0) / step))
+        yaw = math.atan2(y1 - y0, x1 - x0)
+        truth.extend((x0 + (x1 - x0) * k / n, y0 + (y1 - y0) * k / n, yaw) for k in range(n))
+    truth.append(corners[-1] + (truth[-1][2],))
+    noisy = []
+    for k, (x, y, yaw) in enumerate(truth):
+        d = k / float(len(truth) - 1)
+        th, g = -0.15 * d, 1.0 + 0.06 * d
+        dx, dy = g * (x - corners[0][0]), g * (y - corners[0][1])
+        noisy.append((corners[0][0] + math.cos(th) * dx - math.sin(th) * dy,
+                      corners[0][1] + math.sin(th) * dx + math.cos(th) * dy, yaw + th))
     return truth, noisy
 
 
@@ -178,14 +209,14 @@ def static_tf(stamp, parent, child, x=0.0, y=0.0, yaw=0.0):
     return t
 
 
-def detections(stamp, robot, landmarks, max_range=1.6):
+def detections(stamp, robot, landmarks, max_range=2.0, half_fov=0.55):
     """PointArray (base_link) of the landmarks within range in front of the robot."""
     out = PointArray()
     c, s = math.cos(robot[2]), math.sin(robot[2])
     for mid, (lx, ly) in sorted(landmarks.items()):
         dx, dy = lx - robot[0], ly - robot[1]
         bx, by = c * dx + s * dy, -s * dx + c * dy
-        if bx <= 0.2 or math.hypot(bx, by) > max_range or abs(math.atan2(by, bx)) > 0.6:
+        if bx <= 0.2 or math.hypot(bx, by) > max_range or abs(math.atan2(by, bx)) > half_fov:
             continue
         p = BetterPoints()
         p.id = mid
@@ -289,9 +320,11 @@ class RvizDrawsTheMap(unittest.TestCase):
                       'per landmark (within 0.08 m of its place) %s, stray %d', time.time() - t0,
                       total, dict(sorted(near.items())), stray)
         self.assertGreater(total, self.min_pixels)
+        # the top of a cylinder (0.12 m wide) seen from above: ~450 px at 200 px/m
+        disk = math.pi * (0.06 * self.view.scale) ** 2
         for mid, n in near.items():
-            self.assertGreaterEqual(n, 20, 'landmark %d not drawn at its place: %d px (%s)'
-                                    % (mid, n, near))
+            self.assertGreaterEqual(n, 0.4 * disk, 'landmark %d not drawn at its place: %d px, '
+                                    'expected ~%.0f (%s)' % (mid, n, disk, near))
         self.assertLessEqual(stray, 0.02 * total, '%d of %d landmark-coloured pixels far from '
                              'every landmark' % (stray, total))
 
@@ -307,14 +340,14 @@ class RvizDrawsTheMap(unittest.TestCase):
         path.header.stamp, path.header.frame_id = stamp, 'map'
         for k, (x, y, yaw) in enumerate(truth):
             stamp = rospy.Time.now()
-            e = 0.03 * math.sin(0.7 * k)
+            e = 0.025 * math.sin(0.3 * k)
             self.pub_odom.publish(odometry(stamp, 'odom', (x, y, yaw)))
             self.pub_noise.publish(odometry(stamp, 'odom_noise', noisy[k]))
             ps = PoseStamped()
             ps.header = path.header
             ps.pose = odometry(stamp, 'map', (x + e, y - e, yaw)).pose.pose
             path.poses.append(ps)
-            rospy.sleep(0.03)
+            rospy.sleep(0.02)
         self.pub_path.publish(path)
         self.pub_pose.publish(odometry(rospy.Time.now(), 'map', (robot[0] + 0.02, robot[1] - 0.02,
                                                                  robot[2]), 0.004, 0.02))

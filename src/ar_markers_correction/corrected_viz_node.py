@@ -13,8 +13,11 @@ ROS Parameters
     Seconds a detection stays drawn without a newer frame (0 = forever).
 ~diameter : float, 0.08
     Sphere diameter (m).
-~text_height : float, 0.12
-    Label height (m); the label sits ``~label_offset`` (m, 0.1) beside the sphere (+y of its
+~height : float, 0.3
+    z (m, in the detection's frame) the spheres are drawn at: above the landmark cylinders
+    (0.2 m tall), which would hide them in a top-down view. Negative: the measured z.
+~text_height : float, 0.1
+    Label height (m); the label sits ``~label_offset`` (m, 0.12) beside the sphere (+y of its
     frame) so that a top-down view does not hide the sphere under its text.
 ~color : list of 4 float, [1.0, 0.85, 0.0, 1.0]
     Sphere colour (r, g, b, a), yellow by default (the landmarks are magenta).
@@ -38,14 +41,15 @@ from .ros_util import get_params
 DEFAULTS = {
     'lifetime': 1.0,
     'diameter': 0.08,
-    'text_height': 0.12,
-    'label_offset': 0.1,
+    'height': 0.3,
+    'text_height': 0.1,
+    'label_offset': 0.12,
     'color': [1.0, 0.85, 0.0, 1.0],
 }
 
 
-def detection_markers(msg, lifetime=1.0, diameter=0.08, text_height=0.12, label_offset=0.1,
-                      color=(1.0, 0.85, 0.0, 1.0)):
+def detection_markers(msg, lifetime=1.0, diameter=0.08, height=0.3, text_height=0.1,
+                      label_offset=0.12, color=(1.0, 0.85, 0.0, 1.0)):
     """MarkerArray drawing the detections of one PointArray (first marker: DELETEALL)."""
     out = MarkerArray()
     clear = Marker()
@@ -64,7 +68,7 @@ def detection_markers(msg, lifetime=1.0, diameter=0.08, text_height=0.12, label_
             m.pose.orientation.w = 1.0
             m.pose.position.x = float(p.position.point.x)
             m.pose.position.y = float(p.position.point.y)
-            m.pose.position.z = float(p.position.point.z)
+            m.pose.position.z = float(p.position.point.z if height < 0 else height)
             if kind == Marker.SPHERE:
                 m.scale.x = m.scale.y = m.scale.z = float(diameter)
                 m.color.r, m.color.g, m.color.b, m.color.a = [float(c) for c in color]
@@ -88,9 +92,9 @@ class CorrectedVizNode(object):
         self.sub = rospy.Subscriber('/correctedPosition', PointArray, self.on_points, queue_size=10)
 
     def on_points(self, msg):
-        self.pub.publish(detection_markers(msg, self.cfg['lifetime'], self.cfg['diameter'],
-                                           self.cfg['text_height'], self.cfg['label_offset'],
-                                           self.cfg['color']))
+        c = self.cfg
+        self.pub.publish(detection_markers(msg, c['lifetime'], c['diameter'], c['height'],
+                                           c['text_height'], c['label_offset'], c['color']))
 
 
 def main():

@@ -14,10 +14,6 @@ ROS Parameters (defaults in ``config/ekf.yaml``)
     ground truth and the noisy odometry in their own frames next to the estimate.
 ~path_period : float, 0.2
     Seconds between two poses appended to ``~path``; ``~path_max_length`` (int, 20000) caps it.
-~initial_pose_from_odom : bool, True
-    Start the filter (and restart it after a reset) at the pose of the first odometry message
-    instead of ``~initial_pose``: a Kobuki starts at 0 anyway; a simulator or a bag that starts
-    mid-run then starts the estimate where the odometry starts.
 ~filter_file : str, ''
     A Python file defining ``TurtlebotVelocityEkf``, ``VelocityIntegrator`` and/or
     ``TurtlebotEkfSlam`` (a student's practice); the classes found replace the package's.
@@ -68,7 +64,6 @@ NODE_DEFAULTS = {
     'path_period': 0.2,
     'path_max_length': 20000,
     'filter_file': '',
-    'initial_pose_from_odom': True,
 }
 FILTER_CLASS_NAMES = ('TurtlebotVelocityEkf', 'VelocityIntegrator', 'TurtlebotEkfSlam')
 
@@ -103,7 +98,7 @@ LANDMARK_COLOR = (1.0, 0.1, 0.8, 1.0)   # magenta (r, g, b, a) of the landmark c
 
 
 def landmark_markers(stamp, frame, mid, mean, cov):
-    """The three rviz markers of landmark ``mid``: cylinder, id label, 95 % ellipse.
+    """The three rviz markers of landmark ``mid``: cylinder, id label beside it, 95 % ellipse.
 
     ``mean`` (2,) and ``cov`` (2, 2) are the landmark's estimate in ``frame``; the markers use
     the namespaces 'landmarks', 'labels' and 'ellipses', each with ``id = mid``.
@@ -123,7 +118,9 @@ def landmark_markers(stamp, frame, mid, mean, cov):
     body.scale.z = 0.2
     body.color.r, body.color.g, body.color.b, body.color.a = LANDMARK_COLOR
     label = base('labels', Marker.TEXT_VIEW_FACING)
-    label.pose.position.x, label.pose.position.y, label.pose.position.z = float(mean[0]), float(mean[1]), 0.35
+    # beside the cylinder (up-right in a top-down view), not on it: the text would hide it
+    label.pose.position.x, label.pose.position.y = float(mean[0]) + 0.1, float(mean[1]) + 0.1
+    label.pose.position.z = 0.35
     label.scale.z = 0.15
     label.color.r = label.color.g = label.color.b = label.color.a = 1.0
     label.text = str(mid)
@@ -167,18 +164,11 @@ class EkfSlamNode(object):
     def on_odom(self, msg):
         t = msg.header.stamp.to_sec()
         tw = msg.twist.twist
+        q = msg.pose.pose.orientation
+        pose = (msg.pose.pose.position.x, msg.pose.pose.position.y,
+                quaternion_to_yaw((q.x, q.y, q.z, q.w)))
         with self.lock:
-            if self.cfg['initial_pose_from_odom'] and self.filter.t_odom is not None \
-                    and self.filter.t_odom - t > float(self.filter.params['reset_jump']):
-                self.filter.reset()       # a restart: begin again at this message's pose
-                self._report('reset', 'odometry at %.3f s' % t)
-            if self.cfg['initial_pose_from_odom'] and self.filter.t_odom is None:
-                q = msg.pose.pose.orientation
-                self.filter.params['initial_pose'] = [
-                    msg.pose.pose.position.x, msg.pose.pose.position.y,
-                    quaternion_to_yaw((q.x, q.y, q.z, q.w))]
-                self.filter.reset(count=False)
-            status = self.filter.on_odom(t, [tw.linear.x, tw.linear.y, tw.angular.z])
+            status = self.filter.on_odom(t, [tw.linear.x, tw.linear.y, tw.angular.z], pose)
             self._report(status, 'odometry at %.3f s' % t)
             if status in ('ok', 'first', 'reset'):
                 self.last_odom = msg
