@@ -29,4 +29,4 @@ candidate_timeout: 2.0                   # s
 max_dt: 0.1                              # s, cap of one odometry step
 reset_jump: 1.0                          # s, a backwards jump larger than this resets
 max_marker_age: 0.25                     # s
-initial_pose_from_odom: true              # start at the first odometry pose (see ekf_node)
+initial_pose_from_odom: true             # start (and restart) at the first odometry pose (ekf_pipeline)

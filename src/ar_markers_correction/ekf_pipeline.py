@@ -78,6 +78,7 @@ DEFAULTS = OrderedDict([
     # SLAM filter
     ('initial_pose', [0.0, 0.0, 0.0]),  # x (m), y (m), yaw (rad) in the map frame
     ('initial_pose_sigma', [1e-3, 1e-3, 1e-3]),  # std devs of the initial pose
+    ('initial_pose_from_odom', True),   # start (and restart) at the first odometry pose
     ('gate_probability', 0.99),         # χ² gate, 2 dof
     ('measurement_sigma_floor', 0.01),  # m, lower bound of a marker's σx, σy
     ('measurement_sigma_scale', 1.0),   # multiplies the corrector's σ (model mismatch margin)
@@ -155,8 +156,12 @@ class EkfSlamPipeline(object):
             self.counters['resets'] += 1
 
     # -- odometry ------------------------------------------------------------------------
-    def on_odom(self, stamp, twist):
+    def on_odom(self, stamp, twist, pose=None):
         """Process one odometry twist ``[vx, vy, w]`` at ``stamp`` (s).
+
+        ``pose`` ``(x, y, yaw)``, the odometry's own pose, is used only by the first message
+        (and the first after a reset) when ``initial_pose_from_odom`` is on: the filter then
+        starts where the odometry starts (0 on a Kobuki; mid-run in a simulator or a bag).
 
         Returns
         -------
@@ -177,6 +182,9 @@ class EkfSlamPipeline(object):
                 return 'stale'
         self.counters['odom'] += 1
         if self.t_odom is None:
+            if pose is not None and self.params['initial_pose_from_odom']:
+                self.params['initial_pose'] = [float(v) for v in pose]
+                self.reset(count=False)
             self.velocity.update(twist, np.diag(self.params['velocity_R']))
             self.t_odom = self.t_integrated = stamp
             return 'first' if status == 'ok' else status

@@ -312,3 +312,47 @@ class OdomNoiseInjector(object):
         self.steps += 1
         return OdomNoiseStep(stamp, nv, nw, float(self._pose[0]), float(self._pose[1]),
                              float(self._pose[2]), self.P.copy(), dt, was_reset)
+
+
+class NoisyOdometry(object):
+    """What the ``odomNoise`` node does with each /odom message, without ROS.
+
+    Wraps :class:`OdomNoiseInjector` with the node's input rules, so that the node and the
+    offline runner behave the same:
+
+    * a stamp older than the last one by at most ``reset_jump`` seconds is an out-of-order
+      message: dropped (``'stale'``); older by more is a restart (bag looped): the
+      integration restarts (``'reset'``);
+    * non-finite input is dropped (``'non_finite'``);
+    * with ``start_at_first_odom`` the noisy pose starts at the pose of the first message
+      (and of the first after a restart) instead of the origin: the published pose is
+      ``origin ⊕ integrated`` and its covariance ``J P Jᵀ`` with ``J`` the rotation of the
+      origin's yaw (the origin itself is known exactly).
+
+    ``process(stamp, v, w, pose)`` returns ``(status, step, pose, covariance)`` with status
+    'ok', 'reset', 'stale' or 'non_finite' (then the other three are None).
+    """
+
+    def __init__(self, sigma_v=DEFAULT_SIGMA_V, sigma_w=DEFAULT_SIGMA_W, seed=None,
+                 max_dt=DEFAULT_MAX_DT, reset_jump=1.0, start_at_first_odom=True):
+        self.injector = OdomNoiseInjector(sigma_v, sigma_w, seed, max_dt)
+        self.reset_jump = float(reset_jump)
+        self.start_at_first_odom = bool(start_at_first_odom)
+        self.origin = None
+
+    def process(self, stamp, v, w, pose=(0.0, 0.0, 0.0)):
+        last = self.injector.last_stamp
+        if last is not None and stamp < last and last - stamp <= self.reset_jump:
+            return 'stale', None, None, None
+        step = self.injector.step(stamp, v, w)
+        if step is None:
+            return 'non_finite', None, None, None
+        if self.origin is None or step.reset:
+            self.origin = (np.array(pose, dtype=float) if self.start_at_first_odom
+                           else np.zeros(3))
+        c, s = math.cos(self.origin[2]), math.sin(self.origin[2])
+        out = np.array([self.origin[0] + c * step.x - s * step.y,
+                        self.origin[1] + s * step.x + c * step.y,
+                        wrap_angle(self.origin[2] + step.yaw)])
+        J = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        return ('reset' if step.reset else 'ok'), step, out, J.dot(step.covariance).dot(J.T)

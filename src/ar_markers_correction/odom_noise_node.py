@@ -32,14 +32,12 @@ Publishers
 """
 import random
 
-import numpy as np
 import rospy
 from nav_msgs.msg import Odometry
 
-from .odom_noise import OdomNoiseInjector, pose_covariance_6x6, twist_covariance_6x6
+from .odom_noise import NoisyOdometry, pose_covariance_6x6, twist_covariance_6x6
 from .ros_util import DropCounter, get_params
-from .transforms import (quaternion_to_yaw, se2_compose, se2_compose_jacobians,
-                         yaw_to_quaternion)
+from .transforms import quaternion_to_yaw, yaw_to_quaternion
 
 DEFAULTS = {
     'sigma_v': 0.07,
@@ -62,10 +60,11 @@ class OdomNoiseNode(object):
         if seed < 0:
             seed = random.SystemRandom().randrange(2 ** 31)
         self.seed = seed
-        self.injector = OdomNoiseInjector(self.cfg['sigma_v'], self.cfg['sigma_w'], seed,
-                                          self.cfg['max_dt'])
+        self.noisy = NoisyOdometry(self.cfg['sigma_v'], self.cfg['sigma_w'], seed,
+                                   self.cfg['max_dt'], self.cfg['reset_jump'],
+                                   self.cfg['start_at_first_odom'])
+        self.injector = self.noisy.injector
         self.drops = DropCounter('odomNoise')
-        self.origin = None         # SE(2) pose the integration starts from
         self.twist_cov = [float(v) for v in twist_covariance_6x6(self.cfg["sigma_v"], self.cfg["sigma_w"])]
         self.pub = rospy.Publisher('/odomNoise', Odometry, queue_size=50)
         self.sub = rospy.Subscriber('/odom', Odometry, self.on_odom, queue_size=100)
@@ -74,35 +73,30 @@ class OdomNoiseNode(object):
 
     def on_odom(self, msg):
         t = msg.header.stamp.to_sec()
-        last = self.injector.last_stamp
-        if last is not None and t < last and last - t <= self.cfg['reset_jump']:
+        q = msg.pose.pose.orientation
+        last = self.noisy.injector.last_stamp
+        status, step, pose, cov = self.noisy.process(
+            t, msg.twist.twist.linear.x, msg.twist.twist.angular.z,
+            (msg.pose.pose.position.x, msg.pose.pose.position.y,
+             quaternion_to_yaw((q.x, q.y, q.z, q.w))))
+        if status == 'stale':
             self.drops.count('stale', '/odom at %.3f s older than the last one (%.3f s): '
                              'dropped' % (t, last))
             return
-        step = self.injector.step(t, msg.twist.twist.linear.x, msg.twist.twist.angular.z)
-        if step is None:
+        if status == 'non_finite':
             self.drops.count('non_finite', '/odom at %.3f s has a non-finite twist or stamp: '
                              'dropped' % t)
             return
-        if self.origin is None or step.reset:
-            self.origin = np.zeros(3)
-            if self.cfg['start_at_first_odom']:
-                q = msg.pose.pose.orientation
-                self.origin = np.array([msg.pose.pose.position.x, msg.pose.pose.position.y,
-                                        quaternion_to_yaw((q.x, q.y, q.z, q.w))])
-        if step.reset:
+        if status == 'reset':
             rospy.logwarn('odomNoise: stamps jumped back %.1f s (bag restarted?): integration '
-                          'restarted at the origin of %s', last - t, self.cfg['frame_id'])
+                          'restarted at the pose of this message', last - t)
         out = Odometry()
         out.header.stamp = msg.header.stamp
         out.header.frame_id = self.cfg['frame_id']
         out.child_frame_id = self.cfg['child_frame_id']
-        pose = se2_compose(self.origin, step.pose)
         out.pose.pose.position.x, out.pose.pose.position.y = float(pose[0]), float(pose[1])
         o = out.pose.pose.orientation
         o.x, o.y, o.z, o.w = yaw_to_quaternion(pose[2])
-        _, jb = se2_compose_jacobians(self.origin, step.pose)
-        cov = jb.dot(step.covariance).dot(jb.T)
         out.pose.covariance = [float(v) for v in pose_covariance_6x6(cov)]
         out.twist.twist.linear.x = step.v
         out.twist.twist.angular.z = step.w
