@@ -131,6 +131,54 @@ def landmark_markers(stamp, frame, mid, mean, cov):
     return [body, label, ring]
 
 
+def pose_msg(stamp, frame, child_frame, pose, cov, vel, vcov):
+    """nav_msgs/Odometry of a planar pose (3,) + covariance (3, 3) and twist + covariance."""
+    msg = Odometry()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame
+    msg.child_frame_id = child_frame
+    msg.pose.pose.position.x, msg.pose.pose.position.y = float(pose[0]), float(pose[1])
+    o = msg.pose.pose.orientation
+    o.x, o.y, o.z, o.w = yaw_to_quaternion(pose[2])
+    msg.pose.covariance = _planar_covariance(cov)
+    msg.twist.twist.linear.x, msg.twist.twist.linear.y = float(vel[0]), float(vel[1])
+    msg.twist.twist.angular.z = float(vel[2])
+    msg.twist.covariance = _planar_covariance(vcov)
+    return msg
+
+
+def landmark_array_msg(stamp, frame, pipeline):
+    """ar_markers_correction/LandmarkArray of the map of an :class:`EkfSlamPipeline`."""
+    arr = LandmarkArray()
+    arr.header.stamp = stamp
+    arr.header.frame_id = frame
+    for s, (mid, (mean, cov)) in enumerate(pipeline.landmarks().items()):
+        l = Landmark()
+        l.id = mid
+        l.position.x, l.position.y = float(mean[0]), float(mean[1])
+        l.covariance = [float(v) for v in cov.reshape(-1)]
+        l.observations = int(pipeline.observations[s])
+        arr.landmarks.append(l)
+    return arr
+
+
+def markers_from_points(msg, base_frame):
+    """The pipeline's marker list from a PointArray: ``([(id, xy, cov)], [bad frames])``.
+
+    A point whose frame is not ``base_frame`` is left out and its frame reported.
+    """
+    markers, wrong = [], []
+    for p in msg.points:
+        frame = p.position.header.frame_id.lstrip('/')
+        if frame != base_frame:
+            wrong.append((p.id, frame))
+            continue
+        sx, sy = p.deviation.point.x, p.deviation.point.y
+        markers.append((p.id, [p.position.point.x, p.position.point.y],
+                        np.diag([sx * sx, sy * sy])))
+    return markers, wrong
+
+
 class EkfSlamNode(object):
     """Holds every ROS contact of the EKF-SLAM node; the maths is in EkfSlamPipeline."""
 
@@ -178,17 +226,11 @@ class EkfSlamNode(object):
         if not msg.points:
             self.drops.count('empty_frame', 'empty PointArray (no stamp, nothing to do)', 'info')
             return
-        markers = []
         stamp = msg.points[0].position.header.stamp
-        for p in msg.points:
-            frame = p.position.header.frame_id.lstrip('/')
-            if frame != self.cfg['base_frame']:
-                self.drops.count('wrong_frame', 'marker %d in frame %r, expected %r'
-                                 % (p.id, frame, self.cfg['base_frame']))
-                continue
-            sx, sy = p.deviation.point.x, p.deviation.point.y
-            markers.append((p.id, [p.position.point.x, p.position.point.y],
-                            np.diag([sx * sx, sy * sy])))
+        markers, wrong = markers_from_points(msg, self.cfg['base_frame'])
+        for mid, frame in wrong:
+            self.drops.count('wrong_frame', 'marker %d in frame %r, expected %r'
+                             % (mid, frame, self.cfg['base_frame']))
         with self.lock:
             status = self.filter.on_markers(stamp.to_sec(), markers)
             self._report(status, 'marker frame at %.3f s' % stamp.to_sec())
@@ -220,19 +262,8 @@ class EkfSlamNode(object):
     # -- outputs -------------------------------------------------------------------------
     def _publish_pose(self, stamp):
         pose, cov = self.filter.pose()
-        vel, vcov = self.filter.velocity_estimate()
-        msg = Odometry()
-        msg.header.stamp = stamp
-        msg.header.frame_id = self.cfg['map_frame']
-        msg.child_frame_id = self.cfg['base_frame']
-        msg.pose.pose.position.x, msg.pose.pose.position.y = float(pose[0]), float(pose[1])
-        q = yaw_to_quaternion(pose[2])
-        o = msg.pose.pose.orientation
-        o.x, o.y, o.z, o.w = q
-        msg.pose.covariance = _planar_covariance(cov)
-        msg.twist.twist.linear.x, msg.twist.twist.linear.y = float(vel[0]), float(vel[1])
-        msg.twist.twist.angular.z = float(vel[2])
-        msg.twist.covariance = _planar_covariance(vcov)
+        msg = pose_msg(stamp, self.cfg['map_frame'], self.cfg['base_frame'], pose, cov,
+                       *self.filter.velocity_estimate())
         self.pub_pose.publish(msg)
         t = stamp.to_sec()
         if self.last_path_t is None or t - self.last_path_t >= self.cfg['path_period'] \
@@ -263,19 +294,11 @@ class EkfSlamNode(object):
         self.tf_broadcaster.sendTransform(tf)
 
     def _publish_map(self, stamp):
-        lm = self.filter.landmarks()
-        arr = LandmarkArray()
-        arr.header.stamp = stamp
-        arr.header.frame_id = self.cfg['map_frame']
+        arr = landmark_array_msg(stamp, self.cfg['map_frame'], self.filter)
         markers = MarkerArray()
-        for s, (mid, (mean, cov)) in enumerate(lm.items()):
-            l = Landmark()
-            l.id = mid
-            l.position.x, l.position.y = float(mean[0]), float(mean[1])
-            l.covariance = [float(v) for v in cov.reshape(-1)]
-            l.observations = int(self.filter.observations[s])
-            arr.landmarks.append(l)
-            markers.markers.extend(self._landmark_markers(stamp, mid, mean, cov))
+        for l in arr.landmarks:
+            markers.markers.extend(self._landmark_markers(
+                stamp, l.id, (l.position.x, l.position.y), np.reshape(l.covariance, (2, 2))))
         self.pub_map.publish(arr)
         self.pub_landmarks.publish(markers)
 
