@@ -764,7 +764,8 @@ def quaternions_to_yaw(q):
 def write_tum(path, t, poses):
     """Write a trajectory as a TUM file: ``timestamp tx ty tz qx qy qz qw`` per line, z = 0.
 
-    Stamps with 9 decimals (ns), positions with 9 (nm), quaternions with 12.
+    Stamps with 9 decimals (ns), positions with 9 (nm), quaternions with 15 (the rounding
+    of a yaw is then ~1e-15 rad).
     """
     t = np.asarray(t, dtype=float).reshape(-1)
     poses = np.asarray(poses, dtype=float).reshape(-1, 3)
@@ -774,7 +775,7 @@ def write_tum(path, t, poses):
     with open(path, 'w') as f:
         f.write('# timestamp tx ty tz qx qy qz qw\n')
         for k in range(t.size):
-            f.write('%.9f %.9f %.9f 0 %.12f %.12f %.12f %.12f\n' % (
+            f.write('%.9f %.9f %.9f 0 %.15f %.15f %.15f %.15f\n' % (
                 t[k], poses[k, 0], poses[k, 1], q[k, 0], q[k, 1], q[k, 2], q[k, 3]))
 
 
