@@ -44,6 +44,7 @@ CIRS_LANDMARKS = {20: (0.13, 0.0), 17: (1.23, 0.60), 19: (2.76, 0.76), 18: (1.04
                   21: (0.0, 2.68), 22: (2.45, 2.73)}
 BACKGROUND_MIN_PIXELS = 200000      # the 3-D view is ~1000 x 900 px of background colour
 DETECTION_RGB = (255, 217, 0)       # corrected_viz_node's default sphere colour (1, 0.85, 0)
+# (LANDMARK_RGB, the landmarks' magenta, is defined from ekf_node.LANDMARK_COLOR below)
 
 
 # -- pixels --------------------------------------------------------------------------------
@@ -76,17 +77,16 @@ def read_ppm(data):
 
 def colour_mask(img, rgb):
     """Pixels of the hue of ``rgb`` (a saturated colour), whatever the shading: each channel
-    of the pixel, divided by its brightest channel, within 0.25 of the colour's, and bright
+    of the pixel, divided by its brightest channel, within 0.15 of the colour's, and bright
     enough (brightest channel >= 90)."""
     img = img.astype(float)
     peak = img.max(axis=2)
     ref = np.asarray(rgb, float) / max(rgb)
     norm = img / np.maximum(peak, 1.0)[..., None]
-    return (peak >= 90) & (np.abs(norm - ref[None, None, :]).max(axis=2) <= 0.25)
+    return (peak >= 90) & (np.abs(norm - ref[None, None, :]).max(axis=2) <= 0.15)
 
 
-def landmark_mask(img):
-    return colour_mask(img, [255 * c for c in LANDMARK_COLOR[:3]])
+LANDMARK_RGB = [255 * c for c in LANDMARK_COLOR[:3]]
 
 
 def longest_run(flags, max_gap=12):
@@ -133,23 +133,59 @@ class TopDownView(object):
         self.x, self.y = float(view['X']), float(view['Y'])
         self.background = [int(v) for v in manager['Global Options']['Background Color'].split(';')]
         self.centre = None
+        self.rect = None
 
     def locate(self, img):
         rect = view_rectangle(img, self.background)
         if rect is None or rect[4] < BACKGROUND_MIN_PIXELS:
             return None
         x0, y0, x1, y1, _ = rect
+        self.rect = rect
         # rviz's ortho camera looks at the middle of its render widget
         self.centre = ((x0 + x1 + 1) / 2.0, (y0 + y1 + 1) / 2.0)
         return rect
 
+    def only_view(self, mask):
+        """``mask`` with everything outside the 3-D view cleared (the panels have coloured
+        icons and text, e.g. a yellow "Warn")."""
+        out = np.zeros_like(mask)
+        x0, y0, x1, y1, _ = self.rect
+        out[y0:y1 + 1, x0:x1 + 1] = mask[y0:y1 + 1, x0:x1 + 1]
+        return out
+
+    def mask(self, img, rgb):
+        """Pixels of the colour ``rgb`` (see colour_mask) inside the 3-D view."""
+        return self.only_view(colour_mask(img, rgb))
+
     def pixel(self, x, y):
-        return (self.centre[0] + self.scale * (x - self.x), self.centre[1] - self.scale * (y - self.y))
+        return (self.centre[0] + self.scale * (x - self.x),
+                self.centre[1] - self.scale * (y - self.y))
 
 
 def pixels_near(mask, u, v, radius):
     ys, xs = np.nonzero(mask)
     return int(np.sum((xs - u) ** 2 + (ys - v) ** 2 <= radius ** 2))
+
+
+def erode(mask):
+    """``mask`` eroded by a 3 x 3 square: keeps the inside of solid shapes, drops the
+    one-pixel mixes where two other colours blend (e.g. green arrows over the orange path)."""
+    out = mask.copy()
+    out[0, :] = out[-1, :] = False
+    out[:, 0] = out[:, -1] = False
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            out[1:-1, 1:-1] &= mask[1 + dy:mask.shape[0] - 1 + dy, 1 + dx:mask.shape[1] - 1 + dx]
+    return out
+
+
+def pixels_far(mask, places, radius):
+    """Number of pixels of ``mask`` farther than ``radius`` from every (u, v) of ``places``."""
+    ys, xs = np.nonzero(mask)
+    dist = np.full(len(xs), np.inf)
+    for u, v in places:
+        dist = np.minimum(dist, np.hypot(xs - u, ys - v))
+    return int(np.sum(dist > radius))
 
 
 # -- the fake scene -------------------------------------------------------------------------
@@ -220,7 +256,8 @@ def detections(stamp, robot, landmarks, max_range=2.0, half_fov=0.55):
             continue
         p = BetterPoints()
         p.id = mid
-        for field, vec in ((p.position, (bx + 0.04, by - 0.03, 0.15)), (p.deviation, (0.01, 0.01, 0.02))):
+        for field, vec in ((p.position, (bx + 0.04, by - 0.03, 0.15)),
+                           (p.deviation, (0.01, 0.01, 0.02))):
             field.header.stamp = stamp
             field.header.frame_id = 'base_link'
             field.point.x, field.point.y, field.point.z = vec
@@ -236,6 +273,8 @@ class RvizDrawsTheMap(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
         rospy.init_node('check_rviz')
+        if not os.environ.get('DISPLAY'):
+            raise RuntimeError('no DISPLAY: run this rostest under xvfb-run (see .ci/test_all)')
         # realpath: in the workspace test-results/ is a link, dangling after a clean
         cls.out = os.path.realpath(rospy.get_param('~output_dir'))
         cls.timeout = float(rospy.get_param('~timeout', 60.0))
@@ -251,7 +290,6 @@ class RvizDrawsTheMap(unittest.TestCase):
         cls.pub_noise = rospy.Publisher('/odomNoise', Odometry, queue_size=100)
         cls.pub_points = rospy.Publisher('/correctedPosition', PointArray, queue_size=10)
         cls.tf = tf2_ros.StaticTransformBroadcaster()
-        cls.step = 0
 
     def shot(self, name):
         path = os.path.join(self.out, name)
@@ -270,8 +308,6 @@ class RvizDrawsTheMap(unittest.TestCase):
         self.fail('shut down while waiting for %s' % what)
 
     def test_1_empty_view_has_no_landmark_colour(self):
-        if not os.environ.get('DISPLAY'):
-            self.fail('no DISPLAY: run the rostest under xvfb-run (see .ci/test_all)')
         # rviz subscribes to the landmarks once it has loaded the configuration
         self.wait_for('rviz to subscribe to /turtlebotEKF/landmarks',
                       lambda: True if self.pub_landmarks.get_num_connections() > 0 else None, 0.2)
@@ -280,42 +316,42 @@ class RvizDrawsTheMap(unittest.TestCase):
         def view_drawn():
             img = self.shot('rviz_screenshot_empty.png')
             return img if self.view.locate(img) is not None else None
-        img = self.wait_for('rviz to draw its 3-D view', view_drawn)
+        self.wait_for('rviz to draw its 3-D view', view_drawn)
         time.sleep(2.0)                                  # a few more frames of nothing
         img = self.shot('rviz_screenshot_empty.png')
         rect = self.view.locate(img)
-        n = int(landmark_mask(img).sum())
-        rospy.loginfo('check_rviz: 3-D view %s after %.1f s; landmark-coloured pixels without '
-                      'landmarks: %d', rect, time.time() - t0, n)
         self.assertIsNotNone(rect, '3-D view lost')
+        n = int(self.view.mask(img, LANDMARK_RGB).sum())
+        k = int(self.view.mask(img, DETECTION_RGB).sum())
+        rospy.loginfo('check_rviz: 3-D view %s after %.1f s; without landmarks: %d landmark-'
+                      'coloured pixels, %d detection-coloured', rect, time.time() - t0, n, k)
         self.assertLessEqual(n, 5, 'landmark colour on the screen before any landmark: %d px' % n)
+        self.assertLessEqual(k, 5, 'detection colour on the screen before any detection: %d px' % k)
 
     def test_2_landmarks_drawn_in_place(self):
         stamp = rospy.Time.now()
-        self.tf.sendTransform([static_tf(stamp, 'map', 'odom'), static_tf(stamp, 'map', 'odom_noise')])
+        self.tf.sendTransform([static_tf(stamp, 'map', 'odom'),
+                               static_tf(stamp, 'map', 'odom_noise')])
         self.pub_landmarks.publish(landmark_array(stamp, CIRS_LANDMARKS))
         t0 = time.time()
 
         def drawn():
             img = self.shot('rviz_screenshot_landmarks.png')
-            return img if landmark_mask(img).sum() > self.min_pixels else None
+            return img if (self.view.locate(img) is not None and
+                           self.view.mask(img, LANDMARK_RGB).sum() > self.min_pixels) else None
         self.wait_for('landmark-coloured pixels', drawn)
         time.sleep(1.0)
         img = self.shot('rviz_screenshot_landmarks.png')
         self.assertIsNotNone(self.view.locate(img), '3-D view not found')
-        mask = landmark_mask(img)
+        mask = self.view.mask(img, LANDMARK_RGB)
         total = int(mask.sum())
         near = {}
         for mid, (x, y) in CIRS_LANDMARKS.items():
             u, v = self.view.pixel(x, y)
             near[mid] = pixels_near(mask, u, v, 0.08 * self.view.scale)   # cylinder: 0.06 m radius
         # everything landmark-coloured lies within a landmark's ellipse (largest: ~0.3 m)
-        ys, xs = np.nonzero(mask)
-        dist = np.full(len(xs), np.inf)
-        for x, y in CIRS_LANDMARKS.values():
-            u, v = self.view.pixel(x, y)
-            dist = np.minimum(dist, np.hypot(xs - u, ys - v))
-        stray = int(np.sum(dist > 0.4 * self.view.scale))
+        places = [self.view.pixel(x, y) for x, y in CIRS_LANDMARKS.values()]
+        stray = pixels_far(mask, places, 0.4 * self.view.scale)
         rospy.loginfo('check_rviz: landmarks drawn after %.1f s: %d landmark-coloured pixels, '
                       'per landmark (within 0.08 m of its place) %s, stray %d', time.time() - t0,
                       total, dict(sorted(near.items())), stray)
@@ -332,7 +368,8 @@ class RvizDrawsTheMap(unittest.TestCase):
         truth, noisy = robot_track()
         robot = truth[-1]
         stamp = rospy.Time.now()
-        self.tf.sendTransform([static_tf(stamp, 'map', 'odom'), static_tf(stamp, 'map', 'odom_noise'),
+        self.tf.sendTransform([static_tf(stamp, 'map', 'odom'),
+                               static_tf(stamp, 'map', 'odom_noise'),
                                static_tf(stamp, 'odom', 'base_link', *robot),
                                static_tf(stamp, 'base_link', 'camera_aruco', 0.1, 0.0, 0.0)])
         rospy.sleep(0.5)
@@ -357,30 +394,41 @@ class RvizDrawsTheMap(unittest.TestCase):
         def drawn():
             self.pub_points.publish(detections(rospy.Time.now(), robot, CIRS_LANDMARKS))
             img = self.shot('rviz_screenshot.png')
-            n = int(colour_mask(img, DETECTION_RGB).sum())
-            return (img, n) if n > 20 else None
+            return img if (self.view.locate(img) is not None and
+                           self.view.mask(img, DETECTION_RGB).sum() > 20) else None
         t0 = time.time()
-        img, n = self.wait_for('the corrected detections (corrected_markers_viz) to be drawn', drawn)
+        self.wait_for('the corrected detections (corrected_markers_viz) to be drawn', drawn)
         for _ in range(3):       # a steady stream, as the corrector gives, for the final picture
             self.pub_points.publish(detections(rospy.Time.now(), robot, CIRS_LANDMARKS))
             rospy.sleep(0.3)
         img = self.shot('rviz_screenshot.png')
-        self.view.locate(img)
-        mask = colour_mask(img, DETECTION_RGB)
+        self.assertIsNotNone(self.view.locate(img), '3-D view not found')
+        mask = self.view.mask(img, DETECTION_RGB)
         c, s = math.cos(robot[2]), math.sin(robot[2])
-        near = {}
+        at = {}                                    # each detection's pixel (base_link -> map)
         for p in seen.points:
             bx, by = p.position.point.x, p.position.point.y
-            u, v = self.view.pixel(robot[0] + c * bx - s * by, robot[1] + s * bx + c * by)
-            near[p.id] = pixels_near(mask, u, v, 0.06 * self.view.scale)
+            at[p.id] = self.view.pixel(robot[0] + c * bx - s * by, robot[1] + s * bx + c * by)
+        near = dict((mid, pixels_near(mask, u, v, 0.06 * self.view.scale))
+                    for mid, (u, v) in at.items())
+        # neither colour anywhere else: no other display (odometry, path, pose, covariance,
+        # TF) is drawn in it, so the legend's colours stay apart (solid areas only: where
+        # lines of two other colours cross, a few blended pixels can match)
+        det_stray = pixels_far(erode(mask), at.values(), 0.3 * self.view.scale)
+        lm = self.view.mask(img, LANDMARK_RGB)
+        lm_stray = pixels_far(erode(lm), [self.view.pixel(x, y) for x, y in
+                                          CIRS_LANDMARKS.values()], 0.4 * self.view.scale)
         rospy.loginfo('check_rviz: detections drawn after %.1f s: %d detection-coloured pixels, '
-                      'per detection %s; landmark-coloured %d; screenshot %s', time.time() - t0,
-                      int(mask.sum()), near, int(landmark_mask(img).sum()),
-                      os.path.join(self.out, 'rviz_screenshot.png'))
+                      'per detection (within 0.06 m) %s, stray %d; landmark-coloured %d, stray %d;'
+                      ' screenshot %s', time.time() - t0, int(mask.sum()), near, det_stray,
+                      int(lm.sum()), lm_stray, os.path.join(self.out, 'rviz_screenshot.png'))
         for mid, k in near.items():
             self.assertGreaterEqual(k, 15, 'detection %d not drawn at its place (%s)' % (mid, near))
-        self.assertGreater(int(landmark_mask(img).sum()), self.min_pixels, 'landmarks gone')
-
+        self.assertGreater(int(lm.sum()), self.min_pixels, 'landmarks gone')
+        self.assertLessEqual(lm_stray, 0.02 * lm.sum(), 'landmark colour elsewhere: %d px'
+                             % lm_stray)
+        self.assertLessEqual(det_stray, 0.05 * mask.sum(), 'detection colour elsewhere: %d px'
+                             % det_stray)
 
 if __name__ == '__main__':
     rostest.rosrun(PKG, 'check_rviz', RvizDrawsTheMap, sys.argv)
