@@ -221,6 +221,8 @@ class EkfSlamNode(object):
             if status in ('ok', 'first', 'reset'):
                 self.last_odom = msg
                 self._publish_pose(msg.header.stamp)
+            if status == 'reset':
+                self._publish_map(msg.header.stamp)   # the latched map would keep the old one
 
     def on_markers(self, msg):
         if not msg.points:
@@ -237,7 +239,15 @@ class EkfSlamNode(object):
             if status == 'ok':
                 self._publish_map(stamp)
                 # the corrected pose is the one at the newest odometry, not at the image
-                self._publish_pose(rospy.Time.from_sec(self.filter.t_integrated))
+                # (or at the image when it is newer); with that message's own stamp: a
+                # round trip through a float second moves a stamp by up to a microsecond
+                t_pose = self.filter.t_integrated
+                if t_pose == self.last_odom.header.stamp.to_sec():
+                    self._publish_pose(self.last_odom.header.stamp)
+                elif t_pose == stamp.to_sec():
+                    self._publish_pose(stamp)
+                else:
+                    self._publish_pose(rospy.Time.from_sec(t_pose))
 
     def _report(self, status, what):
         messages = {
@@ -295,7 +305,11 @@ class EkfSlamNode(object):
 
     def _publish_map(self, stamp):
         arr = landmark_array_msg(stamp, self.cfg['map_frame'], self.filter)
-        markers = MarkerArray()
+        clear = Marker()               # rviz drops what is no longer in the map (a reset)
+        clear.header.stamp = stamp
+        clear.header.frame_id = self.cfg['map_frame']
+        clear.action = Marker.DELETEALL
+        markers = MarkerArray(markers=[clear])
         for l in arr.landmarks:
             markers.markers.extend(self._landmark_markers(
                 stamp, l.id, (l.position.x, l.position.y), np.reshape(l.covariance, (2, 2))))
