@@ -204,8 +204,10 @@ def test_truth_markers_topic_is_used_when_present(tmp_path):
     assert report['map']['source'] == 'topic /ground_truth/markers'
     assert report['map']['missing'] == [18, 21, 22]            # text labels were ignored
     assert report['map']['rmse_raw'] < 0.1
-    explicit = evaluation.evaluate_bag(path, truth_map_topic='/turtlebotEKF/map')
+    explicit = evaluation.evaluate_bag(path, truth_map_topic='/turtlebotEKF/map',
+                                       out_dir=str(tmp_path / 'out'))   # plotted too
     assert explicit['map']['rmse_raw'] == 0.0 and explicit['map']['extra'] == []
+    assert os.path.getsize(explicit['outputs']['plot']) > 20000
 
 
 def test_missing_truth_is_a_clear_error(tmp_path):

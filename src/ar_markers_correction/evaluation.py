@@ -66,6 +66,15 @@ def _sorted_track(track):
     return out
 
 
+def _as_xyz(value):
+    """(3,) position of a true-map entry: ``(x, y[, z])`` or a LandmarkArray's ``(mean, cov)``
+    (z = 0)."""
+    if isinstance(value, tuple) and len(value) == 2 and np.ndim(value[0]) >= 1:
+        value = value[0]
+    a = np.asarray(value, dtype=float).reshape(-1)
+    return a[:3].copy() if a.size >= 3 else np.append(a[:2], 0.0)
+
+
 def load_run(path, truth_topic=DEFAULT_TOPICS['truth'],
              estimate_topic=DEFAULT_TOPICS['estimate'], odom_topic=DEFAULT_TOPICS['odom'],
              map_topic=DEFAULT_TOPICS['map'], world=None, truth_map_topic=None):
@@ -122,6 +131,7 @@ def load_run(path, truth_topic=DEFAULT_TOPICS['truth'],
         run['truth_map'] = world_marker_map(world)
         run['truth_map_source'] = 'world %s' % world
     elif run.get('truth_map') is not None:
+        run['truth_map'] = dict((i, _as_xyz(v)) for i, v in run['truth_map'].items())
         run['truth_map_source'] = 'topic %s' % maps['truth_map']
     else:
         run['truth_map'] = None
@@ -379,7 +389,7 @@ def plot_run(run, report=None, path='plot.png', title=None, probability=0.95):
     true_map = run.get('truth_map')
     if true_map:
         ids = sorted(true_map)
-        xy = np.array([np.asarray(true_map[i], dtype=float)[:2] for i in ids])
+        xy = np.array([metrics.landmark_position(true_map[i]) for i in ids])
         ax.plot(xy[:, 0], xy[:, 1], 's', color='k', mfc='none', ms=9, mew=1.5,
                 label='true markers')
         for i, (x, y) in zip(ids, xy):

@@ -696,8 +696,8 @@ def map_error(estimate, truth, trajectory_alignment=None, probability=0.95):
            'per_landmark': {}, 'nees': nees_summary([], 2, probability)}
     if not matched:
         return out
-    e_xy = np.array([_landmark_mean(est_by[i]) for i in matched])
-    t_xy = np.array([_landmark_mean(true_by[i]) for i in matched])
+    e_xy = np.array([landmark_position(est_by[i]) for i in matched])
+    t_xy = np.array([landmark_position(true_by[i]) for i in matched])
     err = np.hypot(*(e_xy - t_xy).T)
     out['rmse_raw'] = float(np.sqrt(np.mean(err ** 2)))
     if trajectory_alignment is not None:
@@ -727,8 +727,8 @@ def _is_mean_and_cov(value):
     return isinstance(value, tuple) and len(value) == 2 and np.ndim(value[0]) >= 1
 
 
-def _landmark_mean(value):
-    """(2,) position of a map entry: ``(mean, cov)`` or a bare position."""
+def landmark_position(value):
+    """(2,) position of a map entry: ``(mean, cov)`` or a bare position (2,) / (3,)."""
     if _is_mean_and_cov(value):
         value = value[0]
     return np.asarray(value, dtype=float).reshape(-1)[:2]
