@@ -73,10 +73,11 @@ def map_msg(t, landmarks):
     return arr
 
 
-def truth_markers_msg(t, markers):
+def truth_markers_msg(t, markers, ns_prefix='truth'):
     arr = MarkerArray()
     for mid, xyz in sorted(markers.items()):
-        for ns, kind in (('truth', Marker.CUBE), ('truth_labels', Marker.TEXT_VIEW_FACING)):
+        for ns, kind in ((ns_prefix, Marker.CUBE), (ns_prefix + '_labels',
+                                                    Marker.TEXT_VIEW_FACING)):
             m = Marker()
             m.header.stamp = stamp(t)
             m.header.frame_id = 'map'
@@ -112,11 +113,11 @@ def synthetic_run(seed=0):
                 true_map=true_map, est_map=est_map)
 
 
-def write_run_bag(path, run, with_truth_markers=False, with_truth=True):
+def write_run_bag(path, run, with_truth_markers=False, with_truth=True, ns_prefix='truth'):
     with rosbag.Bag(path, 'w') as bag:
         if with_truth_markers:
-            bag.write('/ground_truth/markers', truth_markers_msg(0.0, run['true_map']),
-                      stamp(0.0))
+            bag.write('/ground_truth/markers', truth_markers_msg(0.0, run['true_map'],
+                                                                 ns_prefix), stamp(0.0))
         for k, tk in enumerate(run['t']):
             if with_truth:
                 bag.write('/odom', odom_msg(tk, run['truth'][k]), stamp(tk))
@@ -196,14 +197,15 @@ def test_evaluate_bag_numbers_files_and_plot(run_and_bag):
     assert 'ATE SE(2)-aligned RMSE (m)' in table and 'map: 3 of 6 true markers' in table
 
 
-def test_truth_markers_topic_is_used_when_present(tmp_path):
+@pytest.mark.parametrize('ns_prefix', ['truth', 'world'])
+def test_truth_markers_topic_is_used_when_present(tmp_path, ns_prefix):
     run = synthetic_run(1)
     path = str(tmp_path / 'with_markers.bag')
-    write_run_bag(path, run, with_truth_markers=True)
+    write_run_bag(path, run, with_truth_markers=True, ns_prefix=ns_prefix)
     report = evaluation.evaluate_bag(path)                     # default /ground_truth/markers
     assert report['map']['source'] == 'topic /ground_truth/markers'
-    assert report['map']['missing'] == [18, 21, 22]            # text labels were ignored
-    assert report['map']['rmse_raw'] < 0.1
+    assert report['map']['missing'] == [18, 21, 22]
+    assert report['map']['rmse_raw'] < 0.1                     # text labels were ignored
     explicit = evaluation.evaluate_bag(path, truth_map_topic='/turtlebotEKF/map',
                                        out_dir=str(tmp_path / 'out'))   # plotted too
     assert explicit['map']['rmse_raw'] == 0.0 and explicit['map']['extra'] == []
