@@ -32,7 +32,7 @@ import tf2_ros
 import yaml
 from geometry_msgs.msg import PoseStamped, TransformStamped
 from nav_msgs.msg import Odometry, Path
-from visualization_msgs.msg import MarkerArray
+from visualization_msgs.msg import Marker, MarkerArray
 
 from ar_markers_correction.ekf_node import LANDMARK_COLOR, landmark_markers
 from ar_markers_correction.msg import BetterPoints, PointArray
@@ -190,7 +190,12 @@ def pixels_far(mask, places, radius):
 
 # -- the fake scene -------------------------------------------------------------------------
 def landmark_array(stamp, landmarks):
-    arr = MarkerArray()
+    """/turtlebotEKF/landmarks as ekf_node publishes it: a DELETEALL, then per landmark the
+    markers of ekf_node.landmark_markers."""
+    clear = Marker()
+    clear.header.stamp, clear.header.frame_id = stamp, 'map'
+    clear.action = Marker.DELETEALL
+    arr = MarkerArray(markers=[clear])
     for i, (mid, (x, y)) in enumerate(sorted(landmarks.items())):
         s = 0.04 + 0.015 * i                    # a different ellipse for each landmark
         cov = np.array([[s * s, 0.3 * s * s], [0.3 * s * s, 0.6 * s * s]])
