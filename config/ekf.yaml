@@ -28,5 +28,6 @@ candidate_timeout: 2.0                   # s
 # timing
 max_dt: 0.1                              # s, cap of one odometry step
 reset_jump: 1.0                          # s, a backwards jump larger than this resets
-max_marker_age: 0.25                     # s
+max_marker_age: 0.25                     # s, frames older than the newest odometry by more are dropped
+max_queued_frames: 30                    # frames waiting for the odometry to reach their stamp
 initial_pose_from_odom: true             # start (and restart) at the first odometry pose (ekf_pipeline)

@@ -106,14 +106,20 @@ def test_reported_covariance_is_consistent():
 
 def test_new_landmark_needs_agreeing_sightings():
     pipe = EkfSlamPipeline({'min_sightings': 3, 'init_agreement': 0.1})
-    pipe.on_odom(0.0, [0, 0, 0])
     R = np.eye(2) * 1e-4
-    pipe.on_markers(0.01, [(16, [1.0, 0.0], R)])
-    pipe.on_markers(0.02, [(16, [1.5, 0.0], R)])   # disagrees: 0.5 m away
-    pipe.on_markers(0.03, [(16, [1.0, 0.0], R)])
+
+    def frame(t, xy):   # a frame, then the odometry that reaches its stamp
+        assert pipe.on_markers(t, [(16, xy, R)]) == 'queued'
+        pipe.on_odom(t + 0.005, [0, 0, 0])
+        assert pipe.frames_applied == [(t, 'ok')]
+
+    pipe.on_odom(0.0, [0, 0, 0])
+    frame(0.01, [1.0, 0.0])
+    frame(0.02, [1.5, 0.0])   # disagrees: 0.5 m away
+    frame(0.03, [1.0, 0.0])
     assert 16 not in pipe.landmarks()
-    pipe.on_markers(0.04, [(16, [1.0, 0.01], R)])
-    pipe.on_markers(0.05, [(16, [1.0, 0.0], R)])
+    frame(0.04, [1.0, 0.01])
+    frame(0.05, [1.0, 0.0])
     assert 16 in pipe.landmarks()
     mean, _ = pipe.landmarks()[16]
     assert np.allclose(mean, [1.0, 0.0], atol=0.02)
@@ -128,16 +134,18 @@ def test_bad_and_out_of_order_input_is_dropped_and_counted():
     assert pipe.on_odom(1.01, [0.1, 0, 0]) == 'stale'
     assert pipe.on_odom(1.03, [float('nan'), 0, 0]) == 'non_finite'
     assert pipe.on_odom(1.03, [0.1, 0, float('inf')]) == 'non_finite'
-    assert pipe.on_markers(1.025, [(16, [1.0, float('nan')], R)]) == 'ok'
+    assert pipe.on_markers(1.015, [(16, [1.0, float('nan')], R)]) == 'ok'
     assert pipe.counters['markers_non_finite'] == 1
-    assert pipe.on_markers(1.02, []) == 'stale'
+    assert pipe.on_markers(1.01, []) == 'stale'
     assert pipe.on_markers(0.5, []) == 'stale'
     assert pipe.counters == dict(pipe.counters, odom_stale=1, odom_non_finite=2,
                                  markers_stale=2, markers_non_finite=1)
     assert np.all(np.isfinite(pipe.slam.get_x())) and np.all(np.isfinite(pipe.slam.get_P()))
-    for _ in range(3):
-        pipe.on_markers(1.03, [(16, [1.0, 0.0], R)])
+    for k in range(3):   # newer than the odometry: they wait for it
+        assert pipe.on_markers(1.025 + 0.001 * k, [(16, [1.0, 0.0], R)]) == 'queued'
+    assert len(pipe.landmarks()) == 0
     assert pipe.on_odom(1.04, [0.1, 0, 0]) == 'ok'
+    assert [res for _, res in pipe.frames_applied] == ['ok', 'ok', 'ok']
     assert pipe.on_odom(2.0, [0.1, 0, 0]) == 'ok'
     assert pipe.on_markers(1.5, []) == 'too_old'
     assert len(pipe.landmarks()) == 1
@@ -176,6 +184,7 @@ def test_student_classes_replace_the_package_ones():
     pipe = EkfSlamPipeline(filter_classes={'TurtlebotEkfSlam': CountingSlam})
     pipe.on_odom(0.0, [0, 0, 0])
     pipe.on_markers(0.01, [])
+    pipe.on_odom(0.02, [0, 0, 0])
     assert calls == [1]
 
 

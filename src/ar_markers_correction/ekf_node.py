@@ -65,6 +65,13 @@ NODE_DEFAULTS = {
     'path_max_length': 20000,
     'filter_file': '',
 }
+#: Filter counters that deserve a (throttled) warning when they grow.
+COUNTER_TEXT = {
+    'gated': 'marker rejected by the chi2 gate',
+    'refused': 'marker update refused by the filter (non-finite result)',
+    'markers_non_finite': 'marker with non-finite values dropped',
+    'markers_unmatched': 'marker frame dropped: no odometry reached its stamp in time',
+}
 FILTER_CLASS_NAMES = ('TurtlebotVelocityEkf', 'VelocityIntegrator', 'TurtlebotEkfSlam')
 
 
@@ -220,6 +227,11 @@ class EkfSlamNode(object):
             self._report(status, 'odometry at %.3f s' % t)
             if status in ('ok', 'first', 'reset'):
                 self.last_odom = msg
+                applied = [st for st, res in self.filter.frames_applied if res == 'ok']
+                if applied:       # marker frames that were waiting for this odometry
+                    self._publish_map(rospy.Time.from_sec(applied[-1]))
+                for st, res in self.filter.frames_applied:
+                    self._report(res, 'marker frame at %.3f s' % st)
                 self._publish_pose(msg.header.stamp)
             if status == 'reset':
                 self._publish_map(msg.header.stamp)   # the latched map would keep the old one
@@ -263,10 +275,8 @@ class EkfSlamNode(object):
         elif status in messages:
             self.drops.count(status, messages[status])
         for key, n in self.filter.counters.items():
-            if key in ('gated', 'refused', 'markers_non_finite') and n > self.reported.get(key, 0):
-                self.drops.count(key, 'marker %s by the filter (%s)' % (
-                    {'gated': 'rejected by the chi2 gate', 'refused': 'update refused',
-                     'markers_non_finite': 'with non-finite values dropped'}[key], what))
+            if key in COUNTER_TEXT and n > self.reported.get(key, 0):
+                self.drops.count(key, '%s (%s)' % (COUNTER_TEXT[key], what))
         self.reported = dict(self.filter.counters)
 
     # -- outputs -------------------------------------------------------------------------

@@ -9,9 +9,10 @@ Data flow (SPEC "EKF node")
   the velocity filter predicts over ``dt = t - t_prev`` (capped at ``max_dt``) and is updated
   with the twist; the integrator then accumulates the increments
   ``[Δx, Δy, Δψ]`` with the filtered velocity as input and ``diag(P_velocity)`` as Q.
-* every marker frame (stamp ``t_m``, markers in ``base_link``): the integrator is brought to
-  ``t_m`` with the last filtered velocity, the SLAM filter predicts with the increments and
-  their covariance, the integrator is reset, then every known landmark is updated (one batch
+* every marker frame (stamp ``t_m``, markers in ``base_link``): a frame newer than the last
+  odometry waits (``pending``) until the odometry reaches ``t_m`` — no extrapolation; then the
+  SLAM filter predicts with the increments up to ``t_m`` exactly (odometry newer than the
+  frame is kept for the next step) and their covariance, then every known landmark is updated (one batch
   call, each gated by χ²) and unknown ids go to a *candidate* list.
 * landmark initialisation (the thesis' future work, §12): a new id is added to the map by
   state augmentation only after ``min_sightings`` sightings whose map positions lie within
@@ -89,6 +90,7 @@ DEFAULTS = OrderedDict([
     ('max_dt', 0.1),                    # s, cap of one odometry step (SPEC)
     ('reset_jump', 1.0),                # s, a jump backwards larger than this resets
     ('max_marker_age', 0.25),           # s, marker frames older than the last odom by more
+    ('max_queued_frames', 30),          # frames waiting for their odometry (~2 s at 15 Hz)
 ])
 
 
@@ -126,7 +128,7 @@ class EkfSlamPipeline(object):
         self._classes = classes
         self.counters = OrderedDict((k, 0) for k in (
             'odom', 'odom_stale', 'odom_non_finite', 'resets', 'frames', 'markers_stale',
-            'markers_too_old', 'markers_non_finite', 'updates', 'gated', 'refused',
+            'markers_too_old', 'markers_unmatched', 'markers_non_finite', 'updates', 'gated', 'refused',
             'landmarks_added', 'candidates_dropped'))
         self.reset(count=False)
 
@@ -150,7 +152,9 @@ class EkfSlamPipeline(object):
         self.candidates = {}              # id -> list of (stamp, map xy)
         self.t_odom = None                # stamp of the last odometry processed
         self.t_integrated = None          # stamp up to which the integrator has integrated
-        self.t_frame = None               # stamp of the last marker frame processed
+        self.t_frame = None               # stamp of the last marker frame received
+        self.pending = []                 # frames newer than the odometry: (stamp, markers)
+        self.frames_applied = []          # (stamp, status) of queued frames the last odom applied
         self.last_decisions = []
         if count:
             self.counters['resets'] += 1
@@ -168,6 +172,7 @@ class EkfSlamPipeline(object):
         str
             'ok', 'first', 'stale', 'reset' or 'non_finite'.
         """
+        self.frames_applied = []
         twist = np.asarray(twist, dtype=float)
         if not (np.all(np.isfinite(twist)) and math.isfinite(stamp)):
             self.counters['odom_non_finite'] += 1
@@ -193,6 +198,9 @@ class EkfSlamPipeline(object):
         self.velocity.update(twist, np.diag(self.params['velocity_R']))
         self._integrate(stamp)
         self.t_odom = stamp
+        while self.pending and self.pending[0][0] <= stamp:
+            frame = self.pending.pop(0)
+            self.frames_applied.append((frame[0], self._process_frame(*frame)))
         return status
 
     def _integrate(self, stamp):
@@ -239,22 +247,30 @@ class EkfSlamPipeline(object):
         Returns
         -------
         str
-            'ok', 'stale', 'too_old', 'no_odom'.
+            'ok', 'queued' (newer than the odometry: applied by the :meth:`on_odom` that
+            reaches its stamp; see :attr:`frames_applied`), 'stale', 'too_old', 'no_odom'.
         """
         if self.t_frame is not None and stamp < self.t_frame:
             self.counters['markers_stale'] += 1
             return 'stale'
         if self.t_odom is None:
             return 'no_odom'
-        if self.t_odom - stamp > float(self.params['max_marker_age']):
+        self.t_frame = stamp
+        if stamp > self.t_odom:
+            # the odometry up to the image has not arrived yet: wait for it
+            self.pending.append((stamp, markers))
+            if len(self.pending) > int(self.params['max_queued_frames']):
+                self.pending.pop(0)
+                self.counters['markers_unmatched'] += 1
+            return 'queued'
+        return self._process_frame(stamp, markers)
+
+    def _process_frame(self, stamp, markers):
+        if self.t_odom - stamp > float(self.params['max_marker_age']) or (
+                self.segments and stamp < self.segments[0][0]):
             self.counters['markers_too_old'] += 1
             return 'too_old'
-        if self.segments and stamp < self.segments[0][0]:
-            self.counters['markers_too_old'] += 1   # its increments are already folded
-            return 'too_old'
         self.counters['frames'] += 1
-        self.t_frame = stamp
-        self._integrate(stamp)          # a frame newer than the odometry: extrapolate
         self._predict_slam_to(stamp)
         self._apply(stamp, markers)
         return 'ok'
