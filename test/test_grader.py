@@ -1,0 +1,252 @@
+"""The practice grader (ar_markers_correction.grader), the skeleton and the notebook.
+
+* the reference implementation (the package's classes, re-exported by
+  test/data/practice_reference.py) scores full marks, exit status 0;
+* the untouched skeleton (practice/student_template.py) scores zero with a readable report;
+* a copy of the reference with one seeded bug (a sign flipped in H of the SLAM class) fails
+  exactly the checks that depend on H;
+* exceptions, slow methods and import errors are failures in the report, not crashes;
+* the notebook is valid, every code cell compiles, its skeleton cells and the template have
+  the reference's class and method signatures.
+"""
+import ast
+import inspect
+import io
+import os
+import shutil
+import textwrap
+
+import numpy as np
+import pytest
+
+from ar_markers_correction import filters, grader
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+TEMPLATE = os.path.join(ROOT, 'practice', 'student_template.py')
+NOTEBOOK = os.path.join(ROOT, 'practice', 'ekf_slam_practice.ipynb')
+REFERENCE = os.path.join(HERE, 'data', 'practice_reference.py')
+
+H_ROW_OLD = 'H_c = np.array([[-c, -sn, -sn * dlx + c * dly, c, sn],'
+H_ROW_BUG = 'H_c = np.array([[-c, -sn, -sn * dlx + c * dly, c, -sn],'
+H_DEPENDENT = {'TurtlebotEkfSlam: calculate_H',
+               'TurtlebotEkfSlam: update (a compatible landmark)',
+               'Whole run: EKF-SLAM on the simulated run'}
+
+
+def run_main(argv):
+    out = io.StringIO()
+    rc = grader.main(argv, stream=out)
+    return rc, out.getvalue()
+
+
+def buggy_copy(tmp_path, old, new):
+    """A student file re-exporting a copy of the package's filters with one substitution."""
+    pkg = tmp_path / 'buggy_filters'
+    shutil.copytree(os.path.dirname(filters.__file__), str(pkg),
+                    ignore=shutil.ignore_patterns('__pycache__'))
+    slam = pkg / 'slam.py'
+    src = slam.read_text()
+    assert src.count(old) == 1, 'the seeded bug no longer matches slam.py'
+    slam.write_text(src.replace(old, new))
+    student = tmp_path / 'student.py'
+    student.write_text(textwrap.dedent('''\
+        import os, sys
+        sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+        from buggy_filters import (ExtendedKalmanFilter, TurtlebotEkfSlam,
+                                   TurtlebotVelocityEkf, VelocityIntegrator)
+        '''))
+    return str(student)
+
+
+# ------------------------------------------------------------------------------ grading
+
+def test_reference_scores_full_marks():
+    rc, out = run_main([REFERENCE])
+    total = len(grader.check_names())
+    assert rc == 0, out
+    assert 'Score: %d/%d - full marks' % (total, total) in out
+    assert 'FAIL' not in out
+    assert 'Notes' not in out          # the reference has the template's signatures
+
+
+def test_skeleton_scores_zero_with_a_readable_report():
+    rc, out = run_main([TEMPLATE])
+    assert rc == 1
+    assert 'Score: 0/%d' % len(grader.check_names()) in out
+    assert 'PASS' not in out
+    assert 'Traceback' not in out
+    report = grader.grade_file(TEMPLATE)
+    assert report.passed == 0 and report.total == len(grader.check_names())
+    for r in report.results:
+        assert r.message, r                       # every failure says why
+        assert '\n' not in r.message
+    msg = dict(((r.section, r.name), r.message) for r in report.results)
+    assert 'not implemented yet?' in msg[('TurtlebotVelocityEkf', 'calculate_A')]
+    assert 'returned None' in msg[(grader.SLAM, 'compatibilityTest rejects z^T Z^-1 z = 10 > '
+                                                '9.21 (99 %, 2 dof)')]
+
+
+def test_seeded_bug_fails_exactly_the_checks_that_depend_on_it(tmp_path):
+    student = buggy_copy(tmp_path, H_ROW_OLD, H_ROW_BUG)
+    report = grader.grade_file(student)
+    assert set(report.failed_names()) == H_DEPENDENT, report.text()
+    text = report.text()
+    # the first wrong number of H, its index and the expected value
+    line = [ln for ln in text.splitlines() if 'FAIL  calculate_H' in ln][0]
+    assert 'calculate_H(...)[0, 6] = ' in line and ', expected -' in line, line
+    run_line = [ln for ln in text.splitlines() if 'simulated run' in ln][0]
+    assert 'ATE' in run_line and 'reference' in run_line
+
+
+def test_exceptions_none_shapes_and_slow_methods_are_failures(tmp_path):
+    student = tmp_path / 'half_done.py'
+    student.write_text(textwrap.dedent('''\
+        import time
+        import numpy as np
+        from ar_markers_correction import filters as f
+
+        ExtendedKalmanFilter = f.ExtendedKalmanFilter
+
+        class TurtlebotVelocityEkf(f.TurtlebotVelocityEkf):
+            def calculate_A(self, inc_t=0.0, u=None):
+                raise ValueError('not done')
+
+            def calculate_W(self, inc_t=0.0, u=None):
+                return np.eye(3).reshape(9) * inc_t          # wrong shape
+
+        class VelocityIntegrator(f.VelocityIntegrator):
+            def calculate_B(self, inc_t=0.0, u=None):
+                time.sleep(3.0)                              # over the time budget
+                return f.VelocityIntegrator.calculate_B(self, inc_t, u)
+
+        class TurtlebotEkfSlam(f.TurtlebotEkfSlam):
+            def calculate_G_y(self, y_):
+                return None
+        '''))
+    classes, notes = grader.load_student(str(student))
+    assert not notes
+    report = grader.grade(classes, run=False, timeout=1.0, student_files=[str(student)])
+    msg = dict(((r.section, r.name), r.message) for r in report.results if not r.passed)
+    a = msg[('TurtlebotVelocityEkf', 'calculate_A')]
+    assert a.startswith('raised ValueError: not done') and 'half_done.py, line 9' in a, a
+    assert 'has shape (9,), expected (3, 3)' in msg[('TurtlebotVelocityEkf', 'calculate_W')]
+    assert 'did not finish within 1 s' in msg[('VelocityIntegrator', 'calculate_B')]
+    assert 'is None' in msg[('TurtlebotEkfSlam', 'calculate_G_y')]
+    assert ('TurtlebotEkfSlam', 'state_augmentation') in msg
+    assert ('TurtlebotEkfSlam', 'calculate_H') not in msg
+
+
+def test_a_file_that_does_not_import_is_reported(tmp_path):
+    bad = tmp_path / 'broken.py'
+    bad.write_text('import numpy as np\n\nclass ExtendedKalmanFilter(object)\n    pass\n')
+    rc, out = run_main([str(bad), '--no-run'])
+    assert rc == 1
+    assert 'SyntaxError' in out and 'line 3' in out
+    assert 'Score: 0/' in out and 'Traceback' not in out
+    rc, _ = run_main([str(tmp_path / 'missing.py')])
+    assert rc == 2
+
+
+def test_practice_run_and_run_filters():
+    data = grader.practice_run('cirs_real', seed=1, duration=20.0)
+    assert grader.practice_run('cirs_real', seed=1, duration=20.0) is data     # cached
+    assert data.truth.shape == data.odom_twist.shape == (len(data.t), 3)
+    assert np.allclose(data.odom_pose[0], data.truth[0])
+    assert data.frames and all(len(m[1]) == 2 and m[2].shape == (2, 2)
+                               for _, ms in data.frames for m in ms)
+    res = grader.run_filters(data, grader.reference_classes())
+    assert res['pose'].shape == data.truth.shape
+    assert res['ate'] < 0.05, res['ate']
+    assert set(res['landmarks']) <= set(int(i) for i in data.marker_ids)
+    assert len(res['landmarks']) >= 3
+
+
+# ------------------------------------------------------------------------ the notebook
+
+def notebook():
+    nbformat = pytest.importorskip('nbformat')
+    return nbformat, nbformat.read(NOTEBOOK, as_version=4)
+
+
+def test_notebook_is_valid_and_every_code_cell_compiles():
+    nbformat, nb = notebook()
+    nbformat.validate(nb)
+    code = [c for c in nb.cells if c.cell_type == 'code']
+    assert len(code) >= 8
+    for i, cell in enumerate(code):
+        assert cell.outputs == [] and cell.execution_count is None, 'cell %d has outputs' % i
+        compile(cell.source, 'notebook code cell %d' % i, 'exec')
+    text = '\n'.join(c.source for c in nb.cells if c.cell_type == 'markdown')
+    for needle in ('Joseph', 'chi^2', 'G_R', 'G_y', 'P_{LL}', 'P_{LR}', 'filter_file'):
+        assert needle in text, needle
+
+
+def test_notebook_grader_cells_are_the_class_cells_only():
+    _, nb = notebook()
+    cells = grader.notebook_cells(NOTEBOOK)
+    sources = [s for _, s in cells]
+    defined = set()
+    for s in sources:
+        tree = ast.parse(s)
+        defined.update(n.name for n in tree.body if isinstance(n, ast.ClassDef))
+        assert 'run_filters' not in s and 'plt.' not in s
+    assert defined == set(grader.CLASS_NAMES)
+    classes, notes = grader.load_student(NOTEBOOK)
+    assert not notes and list(classes) == list(grader.CLASS_NAMES)
+    report = grader.grade(classes, run=False)
+    assert report.passed == 0
+
+
+def test_notebook_export_gives_a_filter_file(tmp_path):
+    out = str(tmp_path / 'mine.py')
+    rc, text = run_main(['--export', out, NOTEBOOK])
+    assert rc == 0 and 'written' in text
+    classes, notes = grader.load_student(out)
+    assert not notes and list(classes) == list(grader.CLASS_NAMES)
+
+
+def skeleton_classes():
+    """(label, {name: class}) of the template and of the notebook's skeleton cells."""
+    tmpl, _ = grader.load_student(TEMPLATE)
+    out = [('student_template.py', tmpl)]
+    if os.path.exists(NOTEBOOK):
+        try:
+            import nbformat  # noqa: F401
+            nbc, _ = grader.load_student(NOTEBOOK)
+            out.append(('ekf_slam_practice.ipynb', nbc))
+        except ImportError:
+            pass
+    return out
+
+
+def test_skeletons_have_the_reference_signatures():
+    ref = grader.reference_classes()
+    for label, classes in skeleton_classes():
+        assert list(classes) == list(grader.CLASS_NAMES), label
+        assert grader.signature_differences(classes) == [], label
+        for cname, cls in classes.items():
+            # the practice's methods, each with the reference's exact signature
+            for m in grader.PRACTICE_METHODS[cname]:
+                assert inspect.signature(getattr(cls, m)) == \
+                    inspect.signature(getattr(ref[cname], m)), (label, cname, m)
+            # and nothing public the reference does not have
+            for m, v in vars(cls).items():
+                if m.startswith('_') and m != '__init__':
+                    continue
+                assert hasattr(ref[cname], m), (label, cname, m)
+                if inspect.isfunction(v):
+                    assert inspect.signature(v) == inspect.signature(getattr(ref[cname], m)), \
+                        (label, cname, m)
+            # the same class hierarchy
+            if cname != 'ExtendedKalmanFilter':
+                assert issubclass(cls, classes['ExtendedKalmanFilter']), (label, cname)
+
+
+def test_template_and_notebook_hold_the_same_skeleton():
+    if len(skeleton_classes()) < 2:
+        pytest.skip('nbformat missing')
+    with open(TEMPLATE) as f:
+        template = f.read()
+    for _, source in grader.notebook_cells(NOTEBOOK):
+        assert source.strip() in template, source[:80]
