@@ -28,8 +28,19 @@ catkin_package(
 )
 
 # Executables: node shims and tools (each a thin shim calling a main()).
-file(GLOB AMC_SCRIPTS RELATIVE ${PROJECT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/scripts/*)
-catkin_install_python(PROGRAMS ${AMC_SCRIPTS}
+# test/test_package_files.py checks that this list is every file of scripts/.
+catkin_install_python(PROGRAMS
+  scripts/corrected_markers_viz.py
+  scripts/dataGetter.py
+  scripts/demo
+  scripts/evaluate
+  scripts/fit_calibration
+  scripts/generate_aruco_models
+  scripts/grade_practice
+  scripts/measure_marker
+  scripts/odomNoise.py
+  scripts/simulate_bag
+  scripts/turtlebotEKF.py
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 )
 
