@@ -29,6 +29,8 @@
   <exec_depend>roslaunch</exec_depend>
   <exec_depend>rviz</exec_depend>
   <exec_depend>cv_bridge</exec_depend>
+  <!-- the RealSense driver, used only with corrector.launch realsense:=true (docs/realsense.md) -->
+  <exec_depend>realsense2_camera</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-opencv</exec_depend>

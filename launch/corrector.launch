@@ -20,11 +20,42 @@
   <arg name="cam_x" default="0.10"/> <arg name="cam_y" default="0.0"/> <arg name="cam_z" default="0.20"/>
   <arg name="cam_yaw" default="-1.5707963267948966"/> <arg name="cam_pitch" default="0.0"/>
   <arg name="cam_roll" default="-1.5707963267948966"/>
+  <!-- RealSense D435i (docs/realsense.md). realsense:=true starts realsense2_camera (colour
+       1280x720 at 30 fps, the resolution of the thesis' intrinsics; no depth) and replaces the
+       camera_mount above by the chain base_link -> camera_link (ours, rs_*: the camera body on
+       the robot, x forward, z up) -> camera_color_frame -> camera_color_optical_frame (the
+       driver's, from the device's factory extrinsics), with camera_aruco an alias (identity) of
+       camera_color_optical_frame. aruco_from_driver:=false publishes camera_link -> camera_aruco
+       from the aruco_* args instead (default: the colour optical frame's nominal pose). -->
+  <arg name="realsense" default="false" doc="start the RealSense driver (realsense2_camera)"/>
+  <arg name="rs_serial_no" default="" doc="serial number of the camera ('': the first one found)"/>
+  <arg name="rs_x" default="0.10"/> <arg name="rs_y" default="0.0"/> <arg name="rs_z" default="0.20"/>
+  <arg name="rs_yaw" default="0.0"/> <arg name="rs_pitch" default="0.0"/> <arg name="rs_roll" default="0.0"/>
+  <arg name="aruco_from_driver" default="true"
+       doc="true: camera_aruco = camera_color_optical_frame; false: camera_link -> camera_aruco from aruco_*"/>
+  <arg name="aruco_x" default="0.0"/> <arg name="aruco_y" default="0.015"/> <arg name="aruco_z" default="0.0"/>
+  <arg name="aruco_yaw" default="-1.5707963267948966"/> <arg name="aruco_pitch" default="0.0"/>
+  <arg name="aruco_roll" default="-1.5707963267948966"/>
 
   <param name="use_sim_time" value="$(arg use_sim_time)"/>
 
-  <node if="$(arg camera_mount)" pkg="tf2_ros" type="static_transform_publisher" name="camera_mount_tf"
+  <node if="$(eval arg('camera_mount') and not arg('realsense'))" pkg="tf2_ros"
+        type="static_transform_publisher" name="camera_mount_tf"
         args="$(arg cam_x) $(arg cam_y) $(arg cam_z) $(arg cam_yaw) $(arg cam_pitch) $(arg cam_roll) base_link camera_aruco"/>
+  <!-- roslaunch-check passes with realsense2_camera absent: it skips an include whose if is false -->
+  <include if="$(arg realsense)" file="$(find realsense2_camera)/launch/rs_camera.launch">
+    <arg name="serial_no" value="$(arg rs_serial_no)"/>
+    <arg name="color_width" value="1280"/> <arg name="color_height" value="720"/>
+    <arg name="color_fps" value="30"/> <arg name="enable_depth" value="false"/>
+  </include>
+  <node if="$(arg realsense)" pkg="tf2_ros" type="static_transform_publisher" name="camera_link_tf"
+        args="$(arg rs_x) $(arg rs_y) $(arg rs_z) $(arg rs_yaw) $(arg rs_pitch) $(arg rs_roll) base_link camera_link"/>
+  <node if="$(eval arg('realsense') and arg('aruco_from_driver'))" pkg="tf2_ros"
+        type="static_transform_publisher" name="camera_aruco_tf"
+        args="0 0 0 0 0 0 camera_color_optical_frame camera_aruco"/>
+  <node if="$(eval arg('realsense') and not arg('aruco_from_driver'))" pkg="tf2_ros"
+        type="static_transform_publisher" name="camera_aruco_tf"
+        args="$(arg aruco_x) $(arg aruco_y) $(arg aruco_z) $(arg aruco_yaw) $(arg aruco_pitch) $(arg aruco_roll) camera_link camera_aruco"/>
   <group if="$(arg display_frames)">
     <node if="$(eval not (arg('publish_tf') and not arg('noise')))" pkg="tf2_ros"
           type="static_transform_publisher" name="map_to_odom_tf" args="0 0 0 0 0 0 map odom"/>
