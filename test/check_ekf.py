@@ -87,19 +87,23 @@ class TestEkfNode(unittest.TestCase):
 
     def setUp(self):
         self.lock = threading.Condition()   # callbacks notify: lock-step without polling
+        self.waited = {}                    # s spent waiting for the node, per kind of answer
         self.poses = []           # (stamp ns, Odometry)
         self.maps = []
         self.landmark_arrays = []
         self.paths = []
         self.logs = []
-        subs = [rospy.Subscriber(NODE + '/pose', Odometry, self._on_pose, queue_size=10000),
-                rospy.Subscriber(NODE + '/map', LandmarkArray, self._on_map, queue_size=1000),
+        subs = [rospy.Subscriber(NODE + '/pose', Odometry, self._on_pose, queue_size=10000, tcp_nodelay=True),
+                rospy.Subscriber(NODE + '/map', LandmarkArray, self._on_map, queue_size=1000,
+                                 tcp_nodelay=True),
                 rospy.Subscriber(NODE + '/landmarks', MarkerArray, self._on_markers, queue_size=1000),
                 rospy.Subscriber(NODE + '/path', Path, self._on_path, queue_size=1000),
                 rospy.Subscriber('/rosout', Log, self._on_log, queue_size=1000)]
         self.subs = subs
-        self.pub_odom = rospy.Publisher('/odomNoise', Odometry, queue_size=100)
-        self.pub_frames = rospy.Publisher('/correctedPosition', PointArray, queue_size=100)
+        # lock step: small messages one by one, so no Nagle delays (40 ms each otherwise)
+        self.pub_odom = rospy.Publisher('/odomNoise', Odometry, queue_size=100, tcp_nodelay=True)
+        self.pub_frames = rospy.Publisher('/correctedPosition', PointArray, queue_size=100,
+                                          tcp_nodelay=True)
         wait_for_publisher_connections(self.pub_odom)
         wait_for_publisher_connections(self.pub_frames)
         for topic in ('/pose', '/map', '/landmarks', '/path'):
@@ -144,6 +148,14 @@ class TestEkfNode(unittest.TestCase):
                           'the pose at %.3f s' % t)
 
     def wait_for(self, cond, what, timeout=TIMEOUT):
+        t0 = time.time()
+        key = what.split(' at ')[0]
+        try:
+            self._wait_for(cond, what, timeout)
+        finally:
+            self.waited[key] = self.waited.get(key, 0.0) + time.time() - t0
+
+    def _wait_for(self, cond, what, timeout=TIMEOUT):
         with self.lock:
             if not self.lock.wait_for(cond, timeout):
                 raise AssertionError('timed out after %.0f s waiting for %s' % (timeout, what))
@@ -216,6 +228,7 @@ class TestEkfNode(unittest.TestCase):
                         if self.paths:
                             path_lengths.append(len(self.paths[-1].poses))
         elapsed = time.time() - t_start
+        rospy.loginfo('check_ekf: waited %s', self.waited)
         time.sleep(0.3)
 
         # -- every pose of the run against the truth --------------------------------
@@ -380,10 +393,9 @@ class TestEkfNode(unittest.TestCase):
                    'the path to restart')
         wait_until(lambda: self.maps and not self.maps[-1].landmarks, TIMEOUT,
                    'the map to be republished empty after the reset')
-        with self.lock:
-            ma = self.landmark_arrays[-1]
-        self.assertEqual([m.action for m in ma.markers], [Marker.DELETEALL],
-                         'landmark markers still drawn after the reset')
+        wait_until(lambda: [m.action for m in self.landmark_arrays[-1].markers] == [Marker.DELETEALL],
+                   TIMEOUT, 'the landmark markers to be cleared after the reset (last actions: %s)'
+                   % [m.action for m in self.landmark_arrays[-1].markers])
         # and it goes on from there: odometry and a frame after the reset
         t = t_jump
         for _ in range(10):

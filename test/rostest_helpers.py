@@ -7,14 +7,10 @@ machine that moment lasted long enough to lose the first ~30 outputs of a node. 
 publisher's own view, from its XML-RPC ``getBusInfo``, is the one that counts.
 """
 import time
+from xmlrpc.client import ServerProxy
 
 import rosgraph
 import rospy
-
-try:
-    from xmlrpc.client import ServerProxy
-except ImportError:  # pragma: no cover - Python 2
-    from xmlrpclib import ServerProxy
 
 
 def wait_until(cond, timeout, what, poll=0.01):
