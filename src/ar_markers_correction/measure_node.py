@@ -183,8 +183,8 @@ def main(argv=None):
         else:
             import rospy
             rospy.init_node('measure_marker', anonymous=True)
-            frames = collect_live(collector, rospy.resolve_name(args.topic), args.timeout,
-                                  progress)
+            source = rospy.resolve_name(args.topic)     # after remapping
+            frames = collect_live(collector, source, args.timeout, progress)
     except (ValueError, IOError, OSError) as e:
         sys.stdout.write('\n')
         print('measure_marker: %s' % e, file=sys.stderr)
@@ -202,7 +202,7 @@ def main(argv=None):
         hint = ''
         if frames == 0:
             hint = (' No MarkerArray arrived on %s: is the detector running (rostopic hz %s)?'
-                    % (args.topic, args.topic))
+                    % (source, source))
         elif collector.n == 0:
             hint = ' Marker %d was never seen: check --id.' % args.marker_id
         if not (args.partial and collector.n >= 2):
