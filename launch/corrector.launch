@@ -63,6 +63,11 @@
           args="0 0 0 0 0 0 map odom_noise"/>
   </group>
 
+  <!-- detector: images -> /ar_detector/ar_markers (launch/detector.launch; its image topics default
+       to realsense2_camera's /camera/color/image_raw and camera_info) -->
+  <include unless="$(eval arg('detector') == 'none')" file="$(find ar_markers_correction)/launch/detector.launch">
+    <arg name="detector" value="$(arg detector)"/>
+  </include>
   <include file="$(find ar_markers_correction)/launch/dataGetter.launch">
     <arg name="correction" value="$(arg correction)"/>
     <arg name="calibration_file" value="$(arg calibration_file)"/>
