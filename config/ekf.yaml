@@ -20,7 +20,8 @@ integrator_Q_scale: 1.0
 initial_pose: [0.0, 0.0, 0.0]            # x (m), y (m), yaw (rad) in map
 initial_pose_sigma: [0.001, 0.001, 0.001]
 gate_probability: 0.99                   # χ² gate, 2 dof (9.210)
-measurement_sigma_floor: 0.01            # m
+measurement_sigma_floor: 0.02            # m; the thesis' correction leaves ~2 cm on the real camera
+                                         # (SPEC); simulated worlds use config/ekf_sim.yaml's 0.005
 measurement_sigma_scale: 1.0
 min_sightings: 3                         # before a new landmark enters the map
 init_agreement: 0.15                     # m, sightings must agree within this of their median

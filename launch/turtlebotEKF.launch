@@ -5,8 +5,10 @@
   <arg name="odom_frame" default="odom_noise" doc="frame of the odometry on odom_topic"/>
   <arg name="filter_file" default="" doc="a student's filter classes (Python file)"/>
   <arg name="params" default="$(find ar_markers_correction)/config/ekf.yaml"/>
+  <arg name="extra_params" default="" doc="a YAML loaded after params (e.g. config/ekf_sim.yaml)"/>
   <node pkg="ar_markers_correction" type="turtlebotEKF.py" name="turtlebotEKF" output="screen">
     <rosparam file="$(arg params)" command="load"/>
+    <rosparam if="$(eval arg('extra_params') != '')" file="$(arg extra_params)" command="load"/>
     <param name="publish_tf" value="$(arg publish_tf)"/>
     <param name="odom_frame" value="$(arg odom_frame)"/>
     <param name="filter_file" value="$(arg filter_file)"/>

@@ -81,7 +81,7 @@ DEFAULTS = OrderedDict([
     ('initial_pose_sigma', [1e-3, 1e-3, 1e-3]),  # std devs of the initial pose
     ('initial_pose_from_odom', True),   # start (and restart) at the first odometry pose
     ('gate_probability', 0.99),         # χ² gate, 2 dof
-    ('measurement_sigma_floor', 0.01),  # m, lower bound of a marker's σx, σy
+    ('measurement_sigma_floor', 0.02),  # m, lower bound of a marker's σx, σy (see config/)
     ('measurement_sigma_scale', 1.0),   # multiplies the corrector's σ (model mismatch margin)
     ('min_sightings', 3),               # sightings before a new landmark enters the map
     ('init_agreement', 0.15),           # m, sightings must lie this close to their median
