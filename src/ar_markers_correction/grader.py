@@ -25,7 +25,7 @@ Each check says PASS or FAIL; a failure names the first wrong number, where it i
 index) and the expected value.  Exceptions, ``None`` returns and wrong shapes are failures,
 never a crash; each check runs in a worker thread with a time budget, so an endless loop
 costs a FAIL, not the session.  The score is passed/total; the exit status is 0 only for
-full marks (1 otherwise, 2 when the file cannot be read).
+full marks (1 otherwise, 2 when there is no such file).
 
 Which cells of a notebook are the student's classes: the code cells tagged ``practice``
 (the practice notebook tags its skeleton cells so); in a notebook without that tag, every
