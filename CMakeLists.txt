@@ -30,6 +30,8 @@ catkin_package(
 # Executables: node shims and tools (each a thin shim calling a main()).
 # test/test_package_files.py checks that this list is every file of scripts/.
 catkin_install_python(PROGRAMS
+  scripts/aruco_detector.py
+  scripts/aruco_ros_adapter.py
   scripts/corrected_markers_viz.py
   scripts/dataGetter.py
   scripts/demo
@@ -39,7 +41,9 @@ catkin_install_python(PROGRAMS
   scripts/grade_practice
   scripts/measure_marker
   scripts/odomNoise.py
+  scripts/run_offline
   scripts/simulate_bag
+  scripts/simulator_node.py
   scripts/turtlebotEKF.py
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 )
