@@ -7,10 +7,11 @@ worlds' camera mount, and detected again. Accuracy is the error of the detected 
 
 * 1280x720 (the RealSense colour stream of the thesis, SPEC's K), ranges 0.5 .. 4.5 m,
   bearings up to ±31 deg, marker yaws -40, 0, 40 deg: every fully visible marker is found,
-  with its id exactly, within 2 % of range (measured worst: ~1.1 %, at 4.5 m);
-* 640x360 (K scaled by 0.5, what the live simulator renders): the same up to 2.5 m (worst
-  ~0.8 %); beyond it the marker is < 25 px wide and the error grows to ~4 % at 4 m, so the
-  long range is tested at full resolution.
+  with its id exactly, within 2 % of range (measured worst, OpenCV 4.2 / 4.6 / 4.10 alike:
+  0.13 % at 0.5 m, 0.55 % at 2 m, 0.49 % at 3 m, 0.71 % at 4 m, 1.02 % at 4.5 m);
+* 640x360 (K scaled by 0.5, what the live simulator renders): the same up to 3.5 m (worst
+  1.2 %, at 2.5 m); farther the marker is < 20 px wide and the error reaches 2.0 % at 4 m and 2.7 %
+  at 4.5 m (still no miss), so the long range is tested at full resolution.
 
 The worst error per range is printed (``pytest -s``).
 """
@@ -86,9 +87,9 @@ def test_accuracy_full_resolution_over_the_working_volume():
     assert not bad, 'error above %.0f %% of range at %r' % (TOL_PERCENT, bad)
 
 
-def test_accuracy_half_resolution_up_to_2_5_m():
-    worst, misses, n = sweep(0.5, [r for r in RANGES if r <= 2.5])
-    assert n > 60
+def test_accuracy_half_resolution_up_to_3_5_m():
+    worst, misses, n = sweep(0.5, [r for r in RANGES if r <= 3.5])
+    assert n > 100
     assert not misses, 'missed or wrong ids (range, bearing, yaw, ids): %r' % misses
     bad = dict((r, e) for r, e in worst.items() if e > TOL_PERCENT)
     assert not bad, 'error above %.0f %% of range at %r' % (TOL_PERCENT, bad)
