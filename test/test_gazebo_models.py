@@ -15,6 +15,7 @@ import pytest
 cv2 = pytest.importorskip('cv2')
 
 from ar_markers_correction import gazebo_models as gm  # noqa: E402
+from ar_markers_correction.transforms import rpy_matrix  # noqa: E402
 from ar_markers_correction.simulator import load_world  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -101,7 +102,7 @@ def test_model_files_parse_and_hold_the_thesis_box(models):
 def _visual_pose(models, marker_id):
     sdf = ET.parse(os.path.join(models, 'tag_%d' % marker_id, 'model.sdf')).getroot()
     p = _floats(sdf.find('model/link/visual/pose').text)
-    return np.array(p[:3]), gm.rpy_matrix(*p[3:])
+    return np.array(p[:3]), rpy_matrix(*p[3:])
 
 
 def test_printed_face_looks_along_model_x_upright_at_the_origin(models):
@@ -139,7 +140,7 @@ def test_world_places_the_markers_of_its_yaml(tmp_path, models, world_file):
         assert pose[3] == 0.0 and pose[4] == 0.0
         assert math.cos(pose[5] - m.facing) == pytest.approx(1.0, abs=1e-12)
         # the printed face looks along the marker's facing, its centre at the marker position
-        R = gm.rpy_matrix(*pose[3:])
+        R = rpy_matrix(*pose[3:])
         np.testing.assert_allclose(R @ R_vis @ [0, 0, 1], m.normal, atol=1e-9)
         centre = np.array(pose[:3]) + R @ (t_vis + R_vis @ [0, 0, 0.0075])
         np.testing.assert_allclose(centre, m.position, atol=1e-9)

@@ -6,21 +6,11 @@ import pytest
 
 from ar_markers_correction.filters import (TurtlebotEkfSlam, apply_symmetric_lowrank,
                                            chi2_threshold, wrap_angle)
+from numdiff import numerical_jacobian
 
 # CIRS test environment of the thesis, in metres (SPEC).
 CIRS_LANDMARKS = np.array([[0.13, 0.0], [1.23, 0.60], [2.76, 0.76],
                            [1.04, 1.87], [0.0, 2.68], [2.45, 2.73]])
-
-
-def numerical_jacobian(fun, x0, eps=1e-6):
-    """Central finite differences of ``fun`` (R^n -> R^m) at ``x0``: (m, n)."""
-    x0 = np.asarray(x0, dtype=float)
-    cols = []
-    for i in range(x0.shape[0]):
-        d = np.zeros_like(x0)
-        d[i] = eps
-        cols.append((np.asarray(fun(x0 + d)) - np.asarray(fun(x0 - d))) / (2 * eps))
-    return np.array(cols).T
 
 
 def random_slam(rng, k, gate_probability=None, scale=0.01):

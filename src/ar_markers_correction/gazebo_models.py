@@ -45,7 +45,7 @@ import numpy as np
 __all__ = ['DEFAULT_IDS', 'MARKER_PIXELS', 'BORDER_PIXELS', 'BOX_SIZE', 'DICTIONARY',
            'FACE_RPY', 'black_square_side', 'marker_image', 'model_name', 'model_config',
            'model_sdf', 'material_script', 'write_model', 'write_models', 'world_sdf',
-           'write_world', 'rpy_matrix', 'package_root', 'parse_ids', 'main']
+           'write_world', 'package_root', 'parse_ids', 'main']
 
 #: The thesis' ids (its generator loops over 20 .. 29).
 DEFAULT_IDS = tuple(range(20, 30))
@@ -65,16 +65,6 @@ FACE_RPY = (math.pi, -math.pi / 2.0, 0.0)
 def black_square_side(face=BOX_SIZE[0], marker_px=MARKER_PIXELS, border_px=BORDER_PIXELS):
     """Side (m) of the black square of a texture of ``marker_px + 2 border_px`` on ``face`` m."""
     return face * marker_px / float(marker_px + 2 * border_px)
-
-
-def rpy_matrix(roll, pitch, yaw):
-    """Rotation matrix of SDF's roll-pitch-yaw (fixed axes x, y, z: ``Rz(yaw) Ry(pitch) Rx(roll)``)."""
-    cr, sr = math.cos(roll), math.sin(roll)
-    cp, sp = math.cos(pitch), math.sin(pitch)
-    cy, sy = math.cos(yaw), math.sin(yaw)
-    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                     [-sp, cp * sr, cp * cr]])
 
 
 # -- the texture ----------------------------------------------------------------

@@ -18,6 +18,7 @@ from .calibration import CalibrationModel
 from .corrector import DEFAULT_ACCEPTED_IDS, MarkerCorrector, transform_marker
 from .ekf_pipeline import EkfSlamPipeline
 from .odom_noise import NoisyOdometry
+from .transforms import rpy_matrix
 
 #: corrector.launch's default camera mount, base_link → camera_aruco (static_transform_publisher
 #: x y z yaw pitch roll).
@@ -34,13 +35,8 @@ def mount_transform(args=None):
     """
     a = dict(MOUNT_DEFAULTS)
     a.update(args or {})
-    cy, sy = math.cos(a['cam_yaw']), math.sin(a['cam_yaw'])
-    cp, sp = math.cos(a['cam_pitch']), math.sin(a['cam_pitch'])
-    cr, sr = math.cos(a['cam_roll']), math.sin(a['cam_roll'])
-    Rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1.0]])
-    Ry = np.array([[cp, 0, sp], [0, 1.0, 0], [-sp, 0, cp]])
-    Rx = np.array([[1.0, 0, 0], [0, cr, -sr], [0, sr, cr]])
-    return Rz.dot(Ry).dot(Rx), np.array([a['cam_x'], a['cam_y'], a['cam_z']], dtype=float)
+    R = rpy_matrix(a['cam_roll'], a['cam_pitch'], a['cam_yaw'])
+    return R, np.array([a['cam_x'], a['cam_y'], a['cam_z']], dtype=float)
 
 
 class PipelineRunner(object):

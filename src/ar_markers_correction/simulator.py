@@ -57,6 +57,7 @@ import yaml
 from ar_markers_correction.calibration import (
     DEFAULT_SIGMA_FLOOR, DEFAULT_SIGMA_Y, THESIS_POLY_X, THESIS_POLY_X_DEV, THESIS_POLY_Z,
     THESIS_POLY_Z_DEV, CalibrationModel, poly2, poly23)
+from ar_markers_correction.transforms import rpy_matrix
 
 __all__ = [
     'WorldError', 'Marker', 'RobotModel', 'CameraModel', 'NoiseModel', 'World',
@@ -661,16 +662,6 @@ def sigma_model(noise, xyz):
 # Geometry: camera mount, optical positions, visibility
 # ----------------------------------------------------------------------------------------
 
-def _rpy_matrix(roll, pitch, yaw):
-    """Rotation ``Rz(yaw) Ry(pitch) Rx(roll)``."""
-    cr, sr = math.cos(roll), math.sin(roll)
-    cp, sp = math.cos(pitch), math.sin(pitch)
-    cy, sy = math.cos(yaw), math.sin(yaw)
-    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                     [-sp, cp * sr, cp * cr]])
-
-
 def camera_mount_matrix(camera):
     """Homogeneous transform ``base_link <- camera optical frame``.
 
@@ -684,7 +675,7 @@ def camera_mount_matrix(camera):
         ``T`` with ``p_base = T[:3, :3] @ p_optical + T[:3, 3]``.
     """
     T = np.eye(4)
-    T[:3, :3] = _rpy_matrix(*camera.mount_rpy).dot(_BODY_R_OPTICAL)
+    T[:3, :3] = rpy_matrix(*camera.mount_rpy).dot(_BODY_R_OPTICAL)
     T[:3, 3] = camera.mount_xyz
     return T
 

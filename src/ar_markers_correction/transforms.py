@@ -59,3 +59,17 @@ def se2_inverse(a):
     """Inverse ``⊖a`` of an SE(2) pose."""
     c, s = math.cos(a[2]), math.sin(a[2])
     return np.array([-c * a[0] - s * a[1], s * a[0] - c * a[1], float(wrap_angle(-a[2]))])
+
+
+def rpy_matrix(roll, pitch, yaw):
+    """Rotation ``Rz(yaw) · Ry(pitch) · Rx(roll)`` (3, 3): fixed axes x, y, z.
+
+    The convention of URDF/SDF ``rpy`` and of tf's ``static_transform_publisher x y z yaw
+    pitch roll``.
+    """
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                     [-sp, cp * sr, cp * cr]])
