@@ -21,6 +21,8 @@
   <arg name="accepted_ids" default="[16, 17, 18, 19, 20, 21, 22, 23, 24, 25]"
        doc="both worlds' ids (gazebo_sim has 24 and 25)"/>
   <arg name="rviz" default="$(eval optenv('DISPLAY', '') != '')"/>
+  <arg name="ekf_params" default="$(find ar_markers_correction)/config/ekf_sim.yaml"
+       doc="EKF overrides for a simulated camera (no calibration residual: σ floor 0.005 m)"/>
 
   <node pkg="ar_markers_correction" type="simulator_node.py" name="simulator" output="screen"
         required="$(eval arg('end_action') == 'hold')">
@@ -44,5 +46,6 @@
     <arg name="correction" value="$(arg correction)"/>
     <arg name="accepted_ids" value="$(arg accepted_ids)"/>
     <arg name="rviz" value="$(arg rviz)"/>
+    <arg name="ekf_params" value="$(arg ekf_params)"/>
   </include>
 </launch>
