@@ -17,6 +17,8 @@ ROS Parameters (defaults in ``config/corrector.yaml``)
     False keeps the deviation model but switches the bias surfaces off (for comparisons).
 ~tf_timeout : float, 0.2
     Seconds to wait for the transform at a message's stamp before that frame is dropped.
+    After a failed lookup the next frames do not wait (so none is lost behind a blocked
+    callback) until a lookup succeeds again.
 ~reset_jump : float, 1.0
     A stamp jump backwards larger than this (s) is a restart (bag looped): say so, go on.
 
@@ -88,11 +90,12 @@ class CorrectorNode(object):
         self.reported = dict(self.corrector.rejected)
         self.last_stamp = None
         self.published = 0
+        self.tf_ok = True
         self.tf_buffer = tf2_ros.Buffer(rospy.Duration(120.0))
         self.tf_listener = tf2_ros.TransformListener(self.tf_buffer)
         self.pub = rospy.Publisher('/correctedPosition', PointArray, queue_size=10)
         self.sub = rospy.Subscriber('/ar_detector/ar_markers', MarkerArray, self.on_markers,
-                                    queue_size=10)
+                                    queue_size=100)
         rospy.loginfo('ar_marker_corrector: ids %s, range <= %.2f m, %s -> %s, correction %s (%s)',
                       sorted(self.corrector.accepted_ids), self.corrector.max_range_z,
                       self.cfg['camera_frame'], self.cfg['target_frame'],
@@ -105,15 +108,20 @@ class CorrectorNode(object):
 
     def lookup(self, source, stamp):
         """(R, t) of source → target at ``stamp``, or None (counted) when tf cannot give it."""
+        # Wait up to tf_timeout while tf works; once a lookup failed, do not wait again until
+        # one succeeds: frames queued behind a blocked callback would be lost uncounted.
+        timeout = self.cfg['tf_timeout'] if self.tf_ok else 0.0
         try:
             tf = self.tf_buffer.lookup_transform(self.cfg['target_frame'], source, stamp,
-                                                 rospy.Duration(self.cfg['tf_timeout']))
+                                                 rospy.Duration(timeout))
         except (tf2_ros.LookupException, tf2_ros.ConnectivityException,
                 tf2_ros.ExtrapolationException, tf2_ros.TransformException) as err:
+            self.tf_ok = False
             self.drops.count('no_transform', 'no transform %s -> %s at %.3f s yet, frame dropped'
                              ' (%s)' % (source, self.cfg['target_frame'], stamp.to_sec(),
                                         str(err).splitlines()[0] if str(err) else type(err).__name__))
             return None
+        self.tf_ok = True
         r = tf.transform.rotation
         t = tf.transform.translation
         return quaternion_to_matrix((r.x, r.y, r.z, r.w)), np.array([t.x, t.y, t.z])
