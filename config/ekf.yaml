@@ -7,6 +7,9 @@ publish_tf: false              # map -> odom_frame (REP 105)
 path_period: 0.2               # s between poses of ~path
 path_max_length: 20000
 filter_file: ''                # a student's filter classes (practice/); '' = the package's
+map_file: ''                   # save/restore the landmark map here ('' = off; see ekf_node)
+map_save_period: 10.0          # s between map saves (and one at shutdown)
+load_map: true                 # start from map_file when it exists
 
 # velocity filter, state [vx, vy, w]
 velocity_P0: 0.05                        # initial variance
@@ -19,6 +22,7 @@ integrator_Q_scale: 1.0
 # EKF-SLAM
 initial_pose: [0.0, 0.0, 0.0]            # x (m), y (m), yaw (rad) in map
 initial_pose_sigma: [0.001, 0.001, 0.001]
+relocalization_sigma: [0.3, 0.3, 0.2]    # initial pose σ when starting on a saved map
 gate_probability: 0.99                   # χ² gate, 2 dof (9.210)
 measurement_sigma_floor: 0.02            # m; the thesis' correction leaves ~2 cm on the real camera
                                          # (SPEC); simulated worlds use config/ekf_sim.yaml's 0.005

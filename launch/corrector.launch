@@ -16,6 +16,7 @@
             odometry (/odomNoise) are drawn next to the estimate, as in the thesis' figures"/>
   <arg name="filter_file" default="" doc="run a student's filter classes instead of the package's"/>
   <arg name="ekf_params" default="" doc="extra EKF parameters (YAML), e.g. config/ekf_sim.yaml"/>
+  <arg name="map_file" default="" doc="save / restore the EKF's landmark map (YAML); '' = off"/>
   <!-- camera mount base_link -> camera_aruco (camera optical frame: x right, y down, z forward) -->
   <arg name="camera_mount" default="true" doc="false when tf already has base_link -> camera_aruco"/>
   <arg name="cam_x" default="0.10"/> <arg name="cam_y" default="0.0"/> <arg name="cam_z" default="0.20"/>
@@ -83,6 +84,7 @@
     <arg name="publish_tf" value="$(arg publish_tf)"/>
     <arg name="filter_file" value="$(arg filter_file)"/>
     <arg name="extra_params" value="$(arg ekf_params)"/>
+    <arg name="map_file" value="$(arg map_file)"/>
   </include>
   <include if="$(arg rviz)" file="$(find ar_markers_correction)/launch/rviz.launch"/>
 </launch>

@@ -4,6 +4,7 @@
   <arg name="publish_tf" default="false" doc="publish map -> odom_frame (REP 105)"/>
   <arg name="odom_frame" default="odom_noise" doc="frame of the odometry on odom_topic"/>
   <arg name="filter_file" default="" doc="a student's filter classes (Python file)"/>
+  <arg name="map_file" default="" doc="save / restore the landmark map in this YAML file"/>
   <arg name="params" default="$(find ar_markers_correction)/config/ekf.yaml"/>
   <arg name="extra_params" default="" doc="a YAML loaded after params (e.g. config/ekf_sim.yaml)"/>
   <node pkg="ar_markers_correction" type="turtlebotEKF.py" name="turtlebotEKF" output="screen">
@@ -12,6 +13,7 @@
     <param name="publish_tf" value="$(arg publish_tf)"/>
     <param name="odom_frame" value="$(arg odom_frame)"/>
     <param name="filter_file" value="$(arg filter_file)"/>
+    <param name="map_file" value="$(arg map_file)"/>
     <remap from="odom" to="$(arg odom_topic)"/>
     <remap from="correctedPosition" to="/correctedPosition"/>
   </node>

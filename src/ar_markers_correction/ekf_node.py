@@ -14,6 +14,12 @@ ROS Parameters (defaults in ``config/ekf.yaml``)
     ground truth and the noisy odometry in their own frames next to the estimate.
 ~path_period : float, 0.2
     Seconds between two poses appended to ``~path``; ``~path_max_length`` (int, 20000) caps it.
+~map_file : str, ''
+    A YAML file (``map_file`` format) the landmark map is saved to every
+    ``~map_save_period`` s (float, 10.0) and at shutdown, atomically; with ``~load_map`` (bool,
+    True) a node that starts and finds it starts from that map (relocalising with
+    ``relocalization_sigma``), so a restart loses nothing. '' = off. A bad file is logged as an
+    error and the node starts with an empty map.
 ~filter_file : str, ''
     A Python file defining ``TurtlebotVelocityEkf``, ``VelocityIntegrator`` and/or
     ``TurtlebotEkfSlam`` (a student's practice); the classes found replace the package's.
@@ -40,6 +46,7 @@ Publishers
 """
 import importlib.util
 import math
+import os
 import threading
 
 import numpy as np
@@ -53,6 +60,7 @@ from ar_markers_correction.msg import Landmark, LandmarkArray, PointArray
 
 from .ekf_pipeline import DEFAULTS, EkfSlamPipeline
 from .filters.gating import chi2_threshold
+from .map_file import MapFileError, load_map, save_map
 from .ros_util import DropCounter, get_params
 from .transforms import quaternion_to_yaw, se2_compose, se2_inverse, yaw_to_quaternion
 
@@ -64,6 +72,9 @@ NODE_DEFAULTS = {
     'path_period': 0.2,
     'path_max_length': 20000,
     'filter_file': '',
+    'map_file': '',
+    'map_save_period': 10.0,
+    'load_map': True,
 }
 #: Filter counters that deserve a (throttled) warning when they grow.
 COUNTER_TEXT = {
@@ -198,6 +209,16 @@ class EkfSlamNode(object):
             rospy.loginfo('turtlebotEKF: using %s from %s', ', '.join(sorted(classes)),
                           self.cfg['filter_file'])
         self.filter = EkfSlamPipeline(filter_params, classes)
+        self.saved_updates = None
+        if self.cfg['map_file'] and self.cfg['load_map'] and os.path.exists(self.cfg['map_file']):
+            try:
+                entries, _ = load_map(self.cfg['map_file'])
+            except MapFileError as err:
+                rospy.logerr('turtlebotEKF: %s: starting with an empty map', err)
+            else:
+                self.filter.set_prior_map(entries)
+                rospy.loginfo('turtlebotEKF: starting on the %d landmarks of %s (ids %s)',
+                              len(entries), self.cfg['map_file'], sorted(entries))
         self.lock = threading.Lock()
         self.drops = DropCounter('turtlebotEKF')
         self.last_odom = None          # last input Odometry message
@@ -211,6 +232,10 @@ class EkfSlamNode(object):
         self.pub_landmarks = rospy.Publisher('~landmarks', MarkerArray, queue_size=1, latch=True)
         self.pub_map = rospy.Publisher('~map', LandmarkArray, queue_size=1, latch=True)
         self.tf_broadcaster = tf2_ros.TransformBroadcaster() if self.cfg['publish_tf'] else None
+        if self.cfg['map_file']:
+            self.map_timer = rospy.Timer(rospy.Duration(float(self.cfg['map_save_period'])),
+                                         lambda _: self.save_map())
+            rospy.on_shutdown(self.save_map)
         self.sub_odom = rospy.Subscriber('odom', Odometry, self.on_odom, queue_size=100)
         self.sub_markers = rospy.Subscriber('correctedPosition', PointArray, self.on_markers,
                                             queue_size=20)
@@ -328,6 +353,19 @@ class EkfSlamNode(object):
 
     def _landmark_markers(self, stamp, mid, mean, cov):
         return landmark_markers(stamp, self.cfg['map_frame'], mid, mean, cov)
+
+    def save_map(self):
+        """Write the map to ``~map_file`` when it changed since the last write."""
+        with self.lock:
+            updates = (self.filter.counters['updates'], len(self.filter.ids))
+            if updates == self.saved_updates or not self.filter.ids:
+                return
+            entries, stamp = self.filter.map_entries(), self.filter.t_odom or 0.0
+        try:
+            save_map(self.cfg['map_file'], entries, stamp, self.cfg['map_frame'])
+            self.saved_updates = updates
+        except (IOError, OSError) as err:
+            self.drops.count('map_not_saved', 'cannot write %s (%s)' % (self.cfg['map_file'], err))
 
     def spin(self):
         rospy.spin()

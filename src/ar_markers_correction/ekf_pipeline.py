@@ -55,6 +55,40 @@ Timing rules (what happens to messages out of order)
   A frame slightly older than the last odometry is applied at the odometry time: the robot
   moved at most ``max_marker_age`` × v since, which the default keeps well below σ.
 
+Motion-model options (all off by default; for odometry that is not the Kobuki's)
+---------------------------------------------------------------------------------
+Measured on the MRCLAM data (``mrclam``, ``config/mrclam.yaml``), where the odometry is the
+COMMANDED velocity of an iRobot Create:
+
+* ``odom_twist_hold``: ``'previous'`` (default) — a twist describes the interval that ends at
+  its stamp (the Kobuki's measured odometry); ``'next'`` — a twist holds from its stamp until
+  the next message (a command: over a 1 s gap in the commands the robot keeps doing what it
+  was told before the gap, not what it is told after it).
+* ``odom_delay`` (s): the twist of a message stamped ``t`` acts at ``t + odom_delay`` (the
+  robot executes a command ~0.2 s after it is logged). Internally every odometry stamp is
+  shifted, so :attr:`t_odom` and :meth:`pose` refer to the shifted time: the pose after a
+  message stamped ``t`` is the pose at ``t + odom_delay`` (``t_odom``), a prediction through
+  the commands already known. Marker frames wait until the shifted odometry reaches them.
+* ``odom_twist_scale`` ``[sx, sy, sw]``: multiplies ``[vx, vy, w]`` of every message (the
+  Create drives ~0.9× its commanded speed).
+* ``integrator_noise: velocity``: the twist's error is white noise whose average over
+  ``twist_noise_averaging`` = τ seconds has the std
+  ``σ = twist_sigma_linear · |u| + twist_sigma_constant`` per axis, with
+  ``|u| = [|vx|, |vx|, |w|]`` (the sideways σ grows with the forward speed: slip): a piece of
+  ``dt`` then adds ``B diag(σ²) Bᵀ · τ / dt`` to the increment's covariance (its position
+  variance grows like ``σ² τ dt``, independent of the message rate), i.e. the integrator
+  gets ``Q = diag(σ²) · 4 τ / dt³`` (``W = B·dt/2``). ``integrator_Q_scale`` still applies.
+
+Robust gating option (off by default)
+-------------------------------------
+``landmark_reset_rejections`` = N > 0: when N consecutive sightings of one mapped landmark
+fail the χ² gate, the landmark is taken to be the outlier (moved, or mapped wrongly in the
+first place, e.g. from a run of bad sightings): its state is re-initialised from the N-th
+sighting as if removed and augmented again (:meth:`_reset_landmark`), counted as
+``landmark_resets``. A run of gross outliers (a bearing 141° off) rejected N times
+in a row resets the landmark to the outlier, so N must exceed the longest outlier run; the
+next good sightings then fail against it and reset it back.
+
 Every decision lands in :attr:`counters`; the node turns them into throttled log lines.
 """
 import copy
@@ -80,6 +114,7 @@ DEFAULTS = OrderedDict([
     ('initial_pose', [0.0, 0.0, 0.0]),  # x (m), y (m), yaw (rad) in the map frame
     ('initial_pose_sigma', [1e-3, 1e-3, 1e-3]),  # std devs of the initial pose
     ('initial_pose_from_odom', True),   # start (and restart) at the first odometry pose
+    ('relocalization_sigma', [0.3, 0.3, 0.2]),  # initial pose σ when starting on a saved map
     ('gate_probability', 0.99),         # χ² gate, 2 dof
     ('measurement_sigma_floor', 0.02),  # m, lower bound of a marker's σx, σy (see config/)
     ('measurement_sigma_scale', 1.0),   # multiplies the corrector's σ (model mismatch margin)
@@ -91,6 +126,15 @@ DEFAULTS = OrderedDict([
     ('reset_jump', 1.0),                # s, a jump backwards larger than this resets
     ('max_marker_age', 0.25),           # s, marker frames older than the last odom by more
     ('max_queued_frames', 30),          # frames waiting for their odometry (~2 s at 15 Hz)
+    # motion-model options, default off (see "Motion-model options" above)
+    ('odom_twist_hold', 'previous'),    # 'previous' (measured odometry) | 'next' (commands)
+    ('odom_delay', 0.0),                # s, a twist stamped t acts at t + odom_delay
+    ('odom_twist_scale', [1.0, 1.0, 1.0]),  # multiplies [vx, vy, w]
+    ('twist_sigma_linear', [0.0, 0.0, 0.0]),  # integrator_noise 'velocity': σ per |vx|, |vx|, |w|
+    ('twist_sigma_constant', [0.07, 0.01, 0.06]),  # ... + these (m/s, m/s, rad/s)
+    ('twist_noise_averaging', 1.0),     # s, τ: σ is the std of the error averaged over τ
+    # robust gating option, default off (see "Robust gating option" above)
+    ('landmark_reset_rejections', 0),   # consecutive gated sightings that reset a landmark
 ])
 
 
@@ -118,9 +162,16 @@ class EkfSlamPipeline(object):
 
     def __init__(self, params=None, filter_classes=None):
         self.params = merge_params(params)
-        if self.params['integrator_noise'] not in ('twist', 'thesis'):
-            raise ValueError("integrator_noise must be 'twist' or 'thesis', got %r"
+        if self.params['integrator_noise'] not in ('twist', 'thesis', 'velocity'):
+            raise ValueError("integrator_noise must be 'twist', 'thesis' or 'velocity', got %r"
                              % (self.params['integrator_noise'],))
+        if self.params['odom_twist_hold'] not in ('previous', 'next'):
+            raise ValueError("odom_twist_hold must be 'previous' or 'next', got %r"
+                             % (self.params['odom_twist_hold'],))
+        for key in ('odom_twist_scale', 'twist_sigma_linear', 'twist_sigma_constant'):
+            if np.asarray(self.params[key], dtype=float).shape != (3,):
+                raise ValueError('%s must be 3 numbers [vx, vy, w], got %r'
+                                 % (key, self.params[key]))
         classes = {'TurtlebotVelocityEkf': TurtlebotVelocityEkf,
                    'VelocityIntegrator': VelocityIntegrator,
                    'TurtlebotEkfSlam': TurtlebotEkfSlam}
@@ -129,7 +180,8 @@ class EkfSlamPipeline(object):
         self.counters = OrderedDict((k, 0) for k in (
             'odom', 'odom_stale', 'odom_non_finite', 'resets', 'frames', 'markers_stale',
             'markers_too_old', 'markers_unmatched', 'markers_non_finite', 'updates', 'gated', 'refused',
-            'landmarks_added', 'candidates_dropped'))
+            'landmarks_added', 'candidates_dropped', 'landmark_resets'))
+        self.prior_map = None
         self.reset(count=False)
 
     # -- state ---------------------------------------------------------------------------
@@ -143,12 +195,25 @@ class EkfSlamPipeline(object):
         self.segments = []                         # (start, end, velocity) pieces since
         x0 = np.asarray(p['initial_pose'], dtype=float)
         P0 = np.diag(np.asarray(p['initial_pose_sigma'], dtype=float) ** 2)
+        prior = self.prior_map or OrderedDict()
+        if prior:
+            # a map from an earlier session: the landmarks as they were (mutually
+            # uncorrelated; their own covariances), the robot somewhere near its initial pose
+            P0 = np.diag(np.asarray(p['relocalization_sigma'], dtype=float) ** 2)
+            x0 = np.concatenate([x0] + [np.asarray(m, dtype=float) for m, _, _ in prior.values()])
+            blocks = [P0] + [np.asarray(c, dtype=float) for _, c, _ in prior.values()]
+            P0 = np.zeros((len(x0), len(x0)))
+            i = 0
+            for b in blocks:
+                P0[i:i + len(b), i:i + len(b)] = b
+                i += len(b)
         self.slam = C['TurtlebotEkfSlam'](x0.copy(), P0)
         if hasattr(self.slam, 'gate_probability'):
             self.slam.gate_probability = float(p['gate_probability'])
-        self.ids = []                     # landmark index -> marker id
-        self.index = {}                   # marker id -> landmark index
-        self.observations = []            # landmark index -> accepted updates
+        self.ids = [int(i) for i in prior]  # landmark index -> marker id
+        self.index = dict((mid, s) for s, mid in enumerate(self.ids))  # id -> landmark index
+        self.observations = [int(n) for _, _, n in prior.values()]  # index -> accepted updates
+        self.rejections = [0] * len(self.ids)  # landmark index -> consecutive gated sightings
         self.candidates = {}              # id -> list of (stamp, map xy)
         self.t_odom = None                # stamp of the last odometry processed
         self.t_integrated = None          # stamp up to which the integrator has integrated
@@ -158,6 +223,26 @@ class EkfSlamPipeline(object):
         self.last_decisions = []
         if count:
             self.counters['resets'] += 1
+
+    def set_prior_map(self, landmarks):
+        """Start from a map saved by an earlier session (see :mod:`map_file`).
+
+        ``landmarks``: ``{id: (mean (2,), cov (2, 2), observations)}``. The filter restarts
+        (now, and at every later reset) with these landmarks in its state, uncorrelated with
+        each other and with the robot, and the robot's initial pose uncertain by
+        ``relocalization_sigma``, so the first sightings of known markers pull the pose onto
+        the map (χ² gate permitting). Call it before the first message.
+        """
+        self.prior_map = OrderedDict(
+            (int(mid), (np.asarray(m, dtype=float).reshape(2), np.asarray(c, dtype=float)
+                        .reshape(2, 2), int(n))) for mid, (m, c, n) in landmarks.items())
+        self.reset(count=False)
+
+    def map_entries(self):
+        """``{id: (mean, cov, observations)}`` of the current map (what :meth:`set_prior_map`
+        takes back)."""
+        return OrderedDict((mid, (m, c, self.observations[s])) for s, (mid, (m, c))
+                           in enumerate(self.landmarks().items()))
 
     # -- odometry ------------------------------------------------------------------------
     def on_odom(self, stamp, twist, pose=None):
@@ -173,10 +258,12 @@ class EkfSlamPipeline(object):
             'ok', 'first', 'stale', 'reset' or 'non_finite'.
         """
         self.frames_applied = []
-        twist = np.asarray(twist, dtype=float)
+        twist = np.asarray(twist, dtype=float) * np.asarray(self.params['odom_twist_scale'],
+                                                            dtype=float)
         if not (np.all(np.isfinite(twist)) and math.isfinite(stamp)):
             self.counters['odom_non_finite'] += 1
             return 'non_finite'
+        stamp = stamp + float(self.params['odom_delay'])
         status = 'ok'
         if self.t_odom is not None and stamp <= self.t_odom:
             if self.t_odom - stamp > float(self.params['reset_jump']):
@@ -195,8 +282,12 @@ class EkfSlamPipeline(object):
             return 'first' if status == 'ok' else status
         dt = min(stamp - self.t_odom, float(self.params['max_dt']))
         self.velocity.prediction(dt, None, np.diag(self.params['velocity_Q']))
-        self.velocity.update(twist, np.diag(self.params['velocity_R']))
-        self._integrate(stamp)
+        if self.params['odom_twist_hold'] == 'next':
+            self._integrate(stamp)    # the previous twist held up to this stamp
+            self.velocity.update(twist, np.diag(self.params['velocity_R']))
+        else:
+            self.velocity.update(twist, np.diag(self.params['velocity_R']))
+            self._integrate(stamp)
         self.t_odom = stamp
         while self.pending and self.pending[0][0] <= stamp:
             frame = self.pending.pop(0)
@@ -228,9 +319,20 @@ class EkfSlamPipeline(object):
             return
         if self.params['integrator_noise'] == 'thesis':
             Q = np.diag(np.diag(self.velocity.get_P()))
+        elif self.params['integrator_noise'] == 'velocity':
+            Q = np.diag(self.twist_sigma(v) ** 2) * (
+                4.0 * float(self.params['twist_noise_averaging']) / dt ** 3)
         else:
             Q = np.diag(self.params['velocity_R']) * (2.0 / dt) ** 2
         integ.prediction(dt, v, Q * float(self.params['integrator_Q_scale']))
+
+    def twist_sigma(self, v):
+        """σ of the twist ``v = [vx, vy, w]`` for ``integrator_noise: velocity`` (3,):
+        ``twist_sigma_linear · [|vx|, |vx|, |w|] + twist_sigma_constant``."""
+        v = np.asarray(v, dtype=float)
+        mag = np.abs([v[0], v[0], v[2]])
+        return (np.asarray(self.params['twist_sigma_linear'], dtype=float) * mag
+                + np.asarray(self.params['twist_sigma_constant'], dtype=float))
 
     # -- markers -------------------------------------------------------------------------
     def on_markers(self, stamp, markers):
@@ -327,13 +429,18 @@ class EkfSlamPipeline(object):
         self.last_decisions = []
         if ys:
             decisions = self.slam.update_batch(ys, Rs, ss)
-            for s, d in zip(ss, decisions):
+            limit = int(self.params['landmark_reset_rejections'])
+            for s, d, y, R in zip(ss, decisions, ys, Rs):
                 self.last_decisions.append((self.ids[s], d))
                 if d.accepted:
                     self.counters['updates'] += 1
                     self.observations[s] += 1
+                    self.rejections[s] = 0
                 elif getattr(d, 'reason', 'gated') == 'gated':
                     self.counters['gated'] += 1
+                    self.rejections[s] += 1
+                    if 0 < limit <= self.rejections[s]:
+                        self._reset_landmark(s, y, R)
                 else:
                     self.counters['refused'] += 1
         for mid, xy, R in fresh:
@@ -359,10 +466,36 @@ class EkfSlamPipeline(object):
             self.index[mid] = len(self.ids)
             self.ids.append(mid)
             self.observations.append(1)
+            self.rejections.append(0)
             del self.candidates[mid]
             self.counters['landmarks_added'] += 1
         else:
             del seen[0]   # the oldest sighting leaves; the next one gets its chance
+
+    def _reset_landmark(self, s, y, R):
+        """Re-initialise landmark ``s`` from the sighting ``y`` (robot frame, covariance R).
+
+        The same as removing it from the state and augmenting it again (SPEC's ``g``,
+        ``G_R``, ``G_y``): ``l = g(x, y)``, ``P_LL = G_R P_rr G_Rᵀ + G_y R G_yᵀ``, its
+        cross-covariances ``P_LX = G_R P[0:3, :]``; everything it had learnt is dropped.
+        """
+        slam = self.slam
+        j = 3 + 2 * s
+        x, P = slam.get_x(), slam.get_P()
+        G_R, G_y = slam.calculate_G_R(y), slam.calculate_G_y(y)
+        g = slam.calculate_g(y)
+        row = G_R.dot(P[:3, :])
+        P_LL = G_R.dot(P[:3, :3]).dot(G_R.T) + G_y.dot(R).dot(G_y.T)
+        if not (np.all(np.isfinite(g)) and np.all(np.isfinite(row)) and np.all(np.isfinite(P_LL))):
+            self.counters['refused'] += 1
+            return
+        x[j:j + 2] = g
+        P[j:j + 2, :] = row
+        P[:, j:j + 2] = row.T
+        P[j:j + 2, j:j + 2] = 0.5 * (P_LL + P_LL.T)
+        slam.x, slam.P = x, np.ascontiguousarray(P)
+        self.rejections[s] = 0
+        self.counters['landmark_resets'] += 1
 
     def _forget_candidates(self, stamp):
         timeout = float(self.params['candidate_timeout'])

@@ -1,0 +1,74 @@
+"""The EKF-SLAM landmark map as a YAML file (ROS-free), so that a restart loses nothing.
+
+``turtlebotEKF.py`` with ``~map_file`` writes its map every ``~map_save_period`` seconds and at
+shutdown, atomically (a temporary file renamed over the old one: a crash mid-write leaves the
+previous map), and starts from it when it exists (``~load_map``).
+
+Format::
+
+    frame_id: map
+    stamp: 1600000075.1          # s, the filter step the map is from
+    landmarks:
+    - {id: 16, x: 1.0, y: 2.0, covariance: [cxx, cxy, cyx, cyy], observations: 42}
+"""
+import math
+import os
+import tempfile
+
+import numpy as np
+import yaml
+
+
+class MapFileError(ValueError):
+    """A map file that cannot be read (the message names the file and the entry)."""
+
+
+def save_map(path, entries, stamp=0.0, frame_id='map'):
+    """Write ``entries`` (``{id: (mean, cov, observations)}``) to ``path`` atomically."""
+    data = {'frame_id': frame_id, 'stamp': float(stamp), 'landmarks': [
+        {'id': int(mid), 'x': float(m[0]), 'y': float(m[1]),
+         'covariance': [float(v) for v in np.asarray(c).reshape(-1)], 'observations': int(n)}
+        for mid, (m, c, n) in entries.items()]}
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        os.makedirs(folder)
+    fd, tmp = tempfile.mkstemp(prefix='.map-', suffix='.yaml', dir=folder)
+    try:
+        with os.fdopen(fd, 'w') as f:
+            yaml.safe_dump(data, f, default_flow_style=None, sort_keys=False)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def load_map(path):
+    """``({id: (mean, cov, observations)}, frame_id)`` of a map file; MapFileError if bad."""
+    try:
+        with open(path) as f:
+            data = yaml.safe_load(f) or {}
+    except (IOError, OSError, yaml.YAMLError) as err:
+        raise MapFileError('%s: cannot read the map (%s)' % (path, err))
+    entries = {}
+    for k, e in enumerate(data.get('landmarks') or []):
+        try:
+            mid = int(e['id'])
+            mean = np.array([float(e['x']), float(e['y'])])
+            cov = np.array([float(v) for v in e['covariance']]).reshape(2, 2)
+            n = int(e.get('observations', 0))
+        except (KeyError, TypeError, ValueError) as err:
+            raise MapFileError('%s: landmarks[%d] is not {id, x, y, covariance[4]} (%s)'
+                               % (path, k, err))
+        if not (np.all(np.isfinite(mean)) and np.all(np.isfinite(cov))
+                and np.allclose(cov, cov.T) and np.all(np.linalg.eigvalsh(cov) > 0)):
+            raise MapFileError('%s: landmarks[%d] (id %d) has a non-finite position or a '
+                               'covariance that is not symmetric positive definite'
+                               % (path, k, mid))
+        if mid in entries:
+            raise MapFileError('%s: id %d appears twice' % (path, mid))
+        entries[mid] = (mean, cov, n)
+    stamp = data.get('stamp', 0.0)
+    if not isinstance(stamp, (int, float)) or not math.isfinite(stamp):
+        raise MapFileError('%s: stamp %r is not a number' % (path, stamp))
+    return entries, str(data.get('frame_id', 'map'))
