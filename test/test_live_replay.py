@@ -1,4 +1,5 @@
-"""The offline runner agrees with a live replay through corrector.launch.
+"""Live replays through corrector.launch: the offline runner agrees with them, and the EKF
+node's map survives a restart.
 
 A 40 s simulated run of cirs_real is replayed live (private roscore, rosbag play --clock at
 2x, the real nodes) and run offline (offline.run_bag, the same cores in stamp order). Live,
@@ -84,7 +85,47 @@ def test_offline_agrees_with_live_replay(tmp_path):
     assert np.sqrt(np.mean(d ** 2)) < 0.02, (np.sqrt(np.mean(d ** 2)), d.max())
     assert d.max() < 0.05, d.max()
     assert abs(ate(tl, pl, tt, pt) - ate(to, po, tt, pt)) < 0.01
+    # each node reports its counters on /diagnostics
+    status = {}
+    with rosbag.Bag(live_bag) as b:
+        for _, m, _ in b.read_messages(['/diagnostics']):
+            for st in m.status:
+                status[st.name] = dict((kv.key, kv.value) for kv in st.values)
+    assert set(status) >= {'turtlebotEKF: counters', 'ar_marker_corrector: counters',
+                           'odomNoise: counters'}, sorted(status)
+    assert int(status['turtlebotEKF: counters']['updates']) > 50
+    assert int(status['odomNoise: counters']['seed']) == 7
     ml, mo = last_map(live_bag), last_map(off_bag)
     assert sorted(ml) == sorted(mo) and len(mo) >= 4
     for i in mo:
         assert np.linalg.norm(ml[i] - mo[i]) < 0.02, (i, ml[i], mo[i])
+
+
+def test_the_node_saves_its_map_and_starts_from_it(tmp_path):
+    """~map_file: the map is on disk after the run; a second start begins on it."""
+    from ar_markers_correction.map_file import load_map
+    world = simulator.load_world(bundled.path('config/worlds/cirs_real.yaml'))
+    sim = simulator.simulate(world, seed=6, duration=25.0)
+    in_bag = str(tmp_path / 'in.bag')
+    write_bag(sim, in_bag)
+    map_path = str(tmp_path / 'saved' / 'map.yaml')
+    args = dict(mount_args(sim), seed=8, map_file=map_path,
+                ekf_params=bundled.path(bundled.EKF_SIM_PARAMS))
+    first = str(tmp_path / 'first.bag')
+    replay(in_bag, first, args, rate=3.0, log_dir=str(tmp_path))
+    saved, _ = load_map(map_path)
+    published = last_map(first)
+    assert len(saved) >= 4 and sorted(saved) == sorted(published)
+    for i in saved:
+        assert np.linalg.norm(saved[i][0] - published[i]) < 1e-6
+    second = str(tmp_path / 'second.bag')
+    replay(in_bag, second, args, rate=3.0, log_dir=str(tmp_path))
+    with open(str(tmp_path / 'launch.log')) as f:
+        log = f.read()
+    assert 'starting on the %d landmarks of %s' % (len(saved), map_path) in log
+    assert 'landmarks_added=0' in log
+    # the first map message of the second run already has every saved landmark
+    with rosbag.Bag(second) as b:
+        for _, m, _ in b.read_messages(['/turtlebotEKF/map']):
+            assert sorted(l.id for l in m.landmarks) == sorted(saved)
+            break

@@ -29,6 +29,9 @@ Subscribers
 
 Publishers
 ----------
+/diagnostics (diagnostic_msgs/DiagnosticArray), 1 Hz
+    Its counters: accepted, rejected by reason, dropped by reason;
+    WARN while something is being dropped.
 /correctedPosition (ar_markers_correction/PointArray)
     Accepted markers in ``~target_frame``: corrected position and per-axis standard
     deviation (the covariance diag(σ²) rotated by the mount rotation, see
@@ -45,7 +48,7 @@ from ar_markers_correction.msg import BetterPoints, PointArray
 
 from .calibration import CalibrationModel
 from .corrector import DEFAULT_ACCEPTED_IDS, MarkerCorrector, REJECTION_REASONS, transform_marker
-from .ros_util import DropCounter, get_params
+from .ros_util import Diagnostics, DropCounter, get_params
 from .transforms import quaternion_to_matrix
 
 DEFAULTS = {
@@ -94,6 +97,10 @@ class CorrectorNode(object):
         self.tf_buffer = tf2_ros.Buffer(rospy.Duration(120.0))
         self.tf_listener = tf2_ros.TransformListener(self.tf_buffer)
         self.pub = rospy.Publisher('/correctedPosition', PointArray, queue_size=10)
+        self.diagnostics = Diagnostics('ar_marker_corrector', lambda: dict(
+            [('frames published', self.published), ('markers accepted', self.corrector.accepted)]
+            + [('rejected ' + k, n) for k, n in sorted(self.corrector.rejected.items())]),
+            self.drops)
         self.sub = rospy.Subscriber('/ar_detector/ar_markers', MarkerArray, self.on_markers,
                                     queue_size=100)
         rospy.loginfo('ar_marker_corrector: ids %s, range <= %.2f m, %s -> %s, correction %s (%s)',

@@ -35,6 +35,9 @@ correctedPosition (ar_markers_correction/PointArray)
 
 Publishers
 ----------
+/diagnostics (diagnostic_msgs/DiagnosticArray), 1 Hz
+    Its counters: the filter's counters (updates, gated, ...), landmarks, dropped by reason;
+    WARN while something is being dropped.
 ~pose (nav_msgs/Odometry)
     Robot pose in ``~map_frame`` with its covariance (x, y, yaw filled; z, roll, pitch
     fixed by the planar model: 1e-9) and the filtered twist with its covariance.
@@ -61,7 +64,7 @@ from ar_markers_correction.msg import Landmark, LandmarkArray, PointArray
 from .ekf_pipeline import DEFAULTS, EkfSlamPipeline
 from .filters.gating import chi2_threshold
 from .map_file import MapFileError, load_map, save_map
-from .ros_util import DropCounter, get_params
+from .ros_util import Diagnostics, DropCounter, get_params
 from .transforms import quaternion_to_yaw, se2_compose, se2_inverse, yaw_to_quaternion
 
 NODE_DEFAULTS = {
@@ -236,6 +239,7 @@ class EkfSlamNode(object):
             self.map_timer = rospy.Timer(rospy.Duration(float(self.cfg['map_save_period'])),
                                          lambda _: self.save_map())
             rospy.on_shutdown(self.save_map)
+        self.diagnostics = Diagnostics('turtlebotEKF', self._counters, self.drops)
         self.sub_odom = rospy.Subscriber('odom', Odometry, self.on_odom, queue_size=100)
         self.sub_markers = rospy.Subscriber('correctedPosition', PointArray, self.on_markers,
                                             queue_size=20)
@@ -353,6 +357,12 @@ class EkfSlamNode(object):
 
     def _landmark_markers(self, stamp, mid, mean, cov):
         return landmark_markers(stamp, self.cfg['map_frame'], mid, mean, cov)
+
+    def _counters(self):
+        with self.lock:
+            out = list(self.filter.counters.items())
+            out.append(('landmarks', len(self.filter.ids)))
+        return dict(out)
 
     def save_map(self):
         """Write the map to ``~map_file`` when it changed since the last write."""

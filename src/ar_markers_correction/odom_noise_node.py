@@ -26,6 +26,9 @@ Subscribers
 
 Publishers
 ----------
+/diagnostics (diagnostic_msgs/DiagnosticArray), 1 Hz
+    Its counters: messages, resets, capped steps, seed, dropped by reason;
+    WARN while something is being dropped.
 /odomNoise (nav_msgs/Odometry)
     The noisy twist (covariance diag(σv², -, -, -, -, σw²)) and the pose integrated from it,
     with the covariance propagated from the injected noise, in ``~frame_id``.
@@ -36,7 +39,7 @@ import rospy
 from nav_msgs.msg import Odometry
 
 from .odom_noise import NoisyOdometry, pose_covariance_6x6, twist_covariance_6x6
-from .ros_util import DropCounter, get_params
+from .ros_util import Diagnostics, DropCounter, get_params
 from .transforms import quaternion_to_yaw, yaw_to_quaternion
 
 DEFAULTS = {
@@ -67,6 +70,9 @@ class OdomNoiseNode(object):
         self.drops = DropCounter('odomNoise')
         self.twist_cov = [float(v) for v in twist_covariance_6x6(self.cfg["sigma_v"], self.cfg["sigma_w"])]
         self.pub = rospy.Publisher('/odomNoise', Odometry, queue_size=50)
+        self.diagnostics = Diagnostics('odomNoise', lambda: {
+            'messages': self.injector.steps, 'resets': self.injector.resets,
+            'capped steps': self.injector.capped, 'seed': self.seed}, self.drops)
         self.sub = rospy.Subscriber('/odom', Odometry, self.on_odom, queue_size=100)
         rospy.loginfo('odomNoise: sigma_v %.3f m/s, sigma_w %.3f rad/s, seed %d',
                       self.cfg['sigma_v'], self.cfg['sigma_w'], seed)

@@ -14,7 +14,8 @@ import sys
 import time
 
 RECORD_TOPICS = ['/odom', '/odomNoise', '/turtlebotEKF/pose', '/turtlebotEKF/path',
-                 '/turtlebotEKF/map', '/correctedPosition', '/ground_truth/markers']
+                 '/turtlebotEKF/map', '/correctedPosition', '/ground_truth/markers',
+                 '/diagnostics']
 
 
 def free_port():

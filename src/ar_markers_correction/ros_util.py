@@ -56,3 +56,43 @@ class DropCounter(object):
 
     def summary(self):
         return ', '.join('%s=%d' % kv for kv in sorted(self.counts.items())) or 'nothing dropped'
+
+
+class Diagnostics(object):
+    """Publishes a node's counters on ``/diagnostics`` (diagnostic_msgs) once per ``period``.
+
+    ``collect()`` returns an ordered mapping ``{name: number}`` (everything the node counts);
+    ``drops`` is the node's :class:`DropCounter`. The status is OK, or WARN with the reasons
+    when something was dropped during the last period: rqt_robot_monitor and the
+    diagnostic aggregator show what a node threw away and why, while it keeps running.
+    """
+
+    def __init__(self, name, collect, drops, period=1.0):
+        from diagnostic_msgs.msg import DiagnosticArray  # noqa: F401 (fail early if absent)
+        self.name = name
+        self.collect = collect
+        self.drops = drops
+        self.last = {}
+        self.pub = rospy.Publisher('/diagnostics', DiagnosticArray, queue_size=2)
+        self.timer = rospy.Timer(rospy.Duration(period), lambda _: self.publish())
+
+    def publish(self):
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+        status = DiagnosticStatus()
+        status.name = '%s: counters' % self.name
+        status.hardware_id = rospy.get_name()
+        recent = sorted(k for k, n in self.drops.counts.items() if n > self.last.get(k, 0))
+        self.last = dict(self.drops.counts)
+        if recent:
+            status.level = DiagnosticStatus.WARN
+            status.message = 'dropped: %s' % ', '.join(recent)
+        else:
+            status.level = DiagnosticStatus.OK
+            status.message = 'ok'
+        values = list(self.collect().items()) + [
+            ('dropped ' + k, n) for k, n in sorted(self.drops.counts.items())]
+        status.values = [KeyValue(str(k), str(v)) for k, v in values]
+        arr = DiagnosticArray()
+        arr.header.stamp = rospy.Time.now()
+        arr.status = [status]
+        self.pub.publish(arr)
