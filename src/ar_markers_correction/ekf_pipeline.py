@@ -79,15 +79,28 @@ COMMANDED velocity of an iRobot Create:
   variance grows like ``σ² τ dt``, independent of the message rate), i.e. the integrator
   gets ``Q = diag(σ²) · 4 τ / dt³`` (``W = B·dt/2``). ``integrator_Q_scale`` still applies.
 
-Robust gating option (off by default)
--------------------------------------
-``landmark_reset_rejections`` = N > 0: when N consecutive sightings of one mapped landmark
-fail the χ² gate, the landmark is taken to be the outlier (moved, or mapped wrongly in the
-first place, e.g. from a run of bad sightings): its state is re-initialised from the N-th
-sighting as if removed and augmented again (:meth:`_reset_landmark`), counted as
-``landmark_resets``. A run of gross outliers (a bearing 141° off) rejected N times
-in a row resets the landmark to the outlier, so N must exceed the longest outlier run; the
-next good sightings then fail against it and reset it back.
+Measurement covariance along the line of sight (off by default)
+---------------------------------------------------------------
+The corrector sends per-axis σ in ``base_link``, so R is diagonal there
+(``measurement_cov_frame: base``). A range/bearing sensor's error is not: its range error
+lies along the line of sight, its bearing error across it. ``measurement_cov_frame: ray``
+reads the corrector's base-frame σx (the optical z, depth, of a camera looking along x) as
+the σ along the line of sight from the base origin and σy (optical x) as the σ across it,
+and rotates them by the sighting's bearing (:meth:`measurement_covariance`). Exact for a
+camera at the base origin (MRCLAM); for a camera ahead of it the ray from the base origin
+differs slightly from the camera's.
+
+Lost-robot option (off by default)
+----------------------------------
+``lost_robot_inflation`` = α > 0: when every sighting of a frame with at least
+``lost_robot_min_markers`` known landmarks fails the gate, the robot, not the landmarks, is
+taken to be wrong (its covariance too small after a stretch of bad odometry: a slip, a
+collision, a long turn without landmarks): ``α·P_rr`` is added to the robot block of P
+(extra process noise, so P stays positive semi-definite) and the frame is tried again, up to
+``lost_robot_max_tries`` times and never beyond the σ of ``lost_robot_max_sigma``
+(``lost_robot_inflations``). A gross outlier of one landmark
+does not trigger it as long as another landmark of the frame passes; two landmarks of the
+same frame must both disagree with the map.
 
 Every decision lands in :attr:`counters`; the node turns them into throttled log lines.
 """
@@ -118,6 +131,7 @@ DEFAULTS = OrderedDict([
     ('gate_probability', 0.99),         # χ² gate, 2 dof
     ('measurement_sigma_floor', 0.02),  # m, lower bound of a marker's σx, σy (see config/)
     ('measurement_sigma_scale', 1.0),   # multiplies the corrector's σ (model mismatch margin)
+    ('measurement_cov_frame', 'base'),  # 'base' | 'ray' (see measurement_covariance)
     ('min_sightings', 3),               # sightings before a new landmark enters the map
     ('init_agreement', 0.15),           # m, sightings must lie this close to their median
     ('candidate_timeout', 2.0),         # s, a candidate not seen for this long is forgotten
@@ -133,8 +147,11 @@ DEFAULTS = OrderedDict([
     ('twist_sigma_linear', [0.0, 0.0, 0.0]),  # integrator_noise 'velocity': σ per |vx|, |vx|, |w|
     ('twist_sigma_constant', [0.07, 0.01, 0.06]),  # ... + these (m/s, m/s, rad/s)
     ('twist_noise_averaging', 1.0),     # s, τ: σ is the std of the error averaged over τ
-    # robust gating option, default off (see "Robust gating option" above)
-    ('landmark_reset_rejections', 0),   # consecutive gated sightings that reset a landmark
+    # lost-robot option, default off (see "Lost-robot option" above)
+    ('lost_robot_inflation', 0.0),      # α: P_rr += α P_rr when a whole frame is gated (0 = off)
+    ('lost_robot_min_markers', 2),      # ... a frame of at least this many known landmarks
+    ('lost_robot_max_tries', 5),        # ... inflations per frame at most
+    ('lost_robot_max_sigma', [2.0, 1.0]),  # m, rad: ... never beyond these σ of x/y and yaw
 ])
 
 
@@ -165,6 +182,9 @@ class EkfSlamPipeline(object):
         if self.params['integrator_noise'] not in ('twist', 'thesis', 'velocity'):
             raise ValueError("integrator_noise must be 'twist', 'thesis' or 'velocity', got %r"
                              % (self.params['integrator_noise'],))
+        if self.params['measurement_cov_frame'] not in ('base', 'ray'):
+            raise ValueError("measurement_cov_frame must be 'base' or 'ray', got %r"
+                             % (self.params['measurement_cov_frame'],))
         if self.params['odom_twist_hold'] not in ('previous', 'next'):
             raise ValueError("odom_twist_hold must be 'previous' or 'next', got %r"
                              % (self.params['odom_twist_hold'],))
@@ -180,7 +200,7 @@ class EkfSlamPipeline(object):
         self.counters = OrderedDict((k, 0) for k in (
             'odom', 'odom_stale', 'odom_non_finite', 'resets', 'frames', 'markers_stale',
             'markers_too_old', 'markers_unmatched', 'markers_non_finite', 'updates', 'gated', 'refused',
-            'landmarks_added', 'candidates_dropped', 'landmark_resets'))
+            'landmarks_added', 'candidates_dropped', 'lost_robot_inflations'))
         self.prior_map = None
         self.reset(count=False)
 
@@ -404,13 +424,26 @@ class EkfSlamPipeline(object):
         integ.P = np.eye(3) * float(self.params['integrator_P0'])
         return integ
 
-    def measurement_covariance(self, cov):
-        """R of one marker: the corrector's covariance scaled, with a floor on each σ."""
+    def measurement_covariance(self, cov, xy=None):
+        """R of one marker: the corrector's covariance scaled, with a floor on each σ.
+
+        With ``measurement_cov_frame: ray`` and the marker's base-frame position ``xy``, the
+        (floored) variances ``cov[0, 0]``, ``cov[1, 1]`` are taken along and across the line
+        of sight and rotated by its bearing ``b = atan2(y, x)``:
+        ``R = Rot(b) diag(cov[0, 0], cov[1, 1]) Rot(b)ᵀ``.
+        """
         p = self.params
         cov = np.asarray(cov, dtype=float) * float(p['measurement_sigma_scale']) ** 2
         floor = float(p['measurement_sigma_floor']) ** 2
         cov = 0.5 * (cov + cov.T)
-        return cov + np.diag(np.maximum(floor - np.diag(cov), 0.0))
+        cov = cov + np.diag(np.maximum(floor - np.diag(cov), 0.0))
+        if p['measurement_cov_frame'] == 'ray' and xy is not None:
+            b = math.atan2(float(xy[1]), float(xy[0]))
+            c, s = math.cos(b), math.sin(b)
+            rot = np.array([[c, -s], [s, c]])
+            cov = rot.dot(np.diag(np.diag(cov))).dot(rot.T)
+            cov = 0.5 * (cov + cov.T)
+        return cov
 
     def _apply(self, stamp, markers):
         ys, Rs, ss = [], [], []
@@ -421,7 +454,7 @@ class EkfSlamPipeline(object):
             if not (np.all(np.isfinite(xy)) and np.all(np.isfinite(cov))):
                 self.counters['markers_non_finite'] += 1
                 continue
-            R = self.measurement_covariance(cov)
+            R = self.measurement_covariance(cov, xy)
             if int(mid) in self.index:
                 ys.append(xy); Rs.append(R); ss.append(self.index[int(mid)])
             else:
@@ -429,18 +462,14 @@ class EkfSlamPipeline(object):
         self.last_decisions = []
         if ys:
             decisions = self.slam.update_batch(ys, Rs, ss)
-            limit = int(self.params['landmark_reset_rejections'])
-            for s, d, y, R in zip(ss, decisions, ys, Rs):
+            decisions = self._lost_robot_retry(ys, Rs, ss, decisions)
+            for s, d in zip(ss, decisions):
                 self.last_decisions.append((self.ids[s], d))
                 if d.accepted:
                     self.counters['updates'] += 1
                     self.observations[s] += 1
-                    self.rejections[s] = 0
                 elif getattr(d, 'reason', 'gated') == 'gated':
                     self.counters['gated'] += 1
-                    self.rejections[s] += 1
-                    if 0 < limit <= self.rejections[s]:
-                        self._reset_landmark(s, y, R)
                 else:
                     self.counters['refused'] += 1
         for mid, xy, R in fresh:
@@ -466,36 +495,34 @@ class EkfSlamPipeline(object):
             self.index[mid] = len(self.ids)
             self.ids.append(mid)
             self.observations.append(1)
-            self.rejections.append(0)
             del self.candidates[mid]
             self.counters['landmarks_added'] += 1
         else:
             del seen[0]   # the oldest sighting leaves; the next one gets its chance
 
-    def _reset_landmark(self, s, y, R):
-        """Re-initialise landmark ``s`` from the sighting ``y`` (robot frame, covariance R).
-
-        The same as removing it from the state and augmenting it again (SPEC's ``g``,
-        ``G_R``, ``G_y``): ``l = g(x, y)``, ``P_LL = G_R P_rr G_Rᵀ + G_y R G_yᵀ``, its
-        cross-covariances ``P_LX = G_R P[0:3, :]``; everything it had learnt is dropped.
-        """
-        slam = self.slam
-        j = 3 + 2 * s
-        x, P = slam.get_x(), slam.get_P()
-        G_R, G_y = slam.calculate_G_R(y), slam.calculate_G_y(y)
-        g = slam.calculate_g(y)
-        row = G_R.dot(P[:3, :])
-        P_LL = G_R.dot(P[:3, :3]).dot(G_R.T) + G_y.dot(R).dot(G_y.T)
-        if not (np.all(np.isfinite(g)) and np.all(np.isfinite(row)) and np.all(np.isfinite(P_LL))):
-            self.counters['refused'] += 1
-            return
-        x[j:j + 2] = g
-        P[j:j + 2, :] = row
-        P[:, j:j + 2] = row.T
-        P[j:j + 2, j:j + 2] = 0.5 * (P_LL + P_LL.T)
-        slam.x, slam.P = x, np.ascontiguousarray(P)
-        self.rejections[s] = 0
-        self.counters['landmark_resets'] += 1
+    def _lost_robot_retry(self, ys, Rs, ss, decisions):
+        """``lost_robot_inflation``: when every sighting of a frame (at least
+        ``lost_robot_min_markers`` of them) fails the gate, add ``α·P_rr`` to the robot
+        block of P (extra process noise: P stays positive semi-definite) and try the frame
+        again, at most ``lost_robot_max_tries`` times and while the robot's σ stays within
+        ``lost_robot_max_sigma``; the last decisions are returned."""
+        alpha = float(self.params['lost_robot_inflation'])
+        if alpha <= 0.0 or len(ys) < int(self.params['lost_robot_min_markers']):
+            return decisions
+        for _ in range(int(self.params['lost_robot_max_tries'])):
+            if any(d.accepted for d in decisions) or not all(
+                    getattr(d, 'reason', 'gated') == 'gated' for d in decisions):
+                return decisions
+            P = self.slam.get_P()
+            cap = np.asarray(self.params['lost_robot_max_sigma'], dtype=float)
+            if (math.sqrt(max(P[0, 0], P[1, 1])) * (1.0 + alpha) ** 0.5 > cap[0]
+                    or math.sqrt(P[2, 2]) * (1.0 + alpha) ** 0.5 > cap[1]):
+                return decisions
+            P[:3, :3] += alpha * P[:3, :3]
+            self.slam.P = P
+            self.counters['lost_robot_inflations'] += 1
+            decisions = self.slam.update_batch(ys, Rs, ss)
+        return decisions
 
     def _forget_candidates(self, stamp):
         timeout = float(self.params['candidate_timeout'])
