@@ -40,6 +40,7 @@ catkin_install_python(PROGRAMS
   scripts/generate_aruco_models
   scripts/grade_practice
   scripts/measure_marker
+  scripts/mrclam_to_bag
   scripts/odomNoise.py
   scripts/run_offline
   scripts/simulate_bag
