@@ -43,6 +43,17 @@ Decisions of the conversion
   three files, floored to a whole second (:func:`time_origin`); relative times are kept.
   Commands and truth are written from the first command on (the truth before it, the robot
   waiting, is not needed); sightings before the first command are dropped (``before_odom``).
+
+What else is here
+-----------------
+* :func:`events` / :func:`run_events`: the conversion (or :func:`bag_events`, a bag read
+  back) through :class:`pipeline_runner.PipelineRunner` with :func:`runner_args` of
+  ``config/mrclam.yaml`` (:func:`load_config`; :func:`export_config` writes its sections as
+  the flat files ``corrector.launch`` takes);
+* :func:`sighting_errors` / :func:`fit_sensor_model`: each sighting against the Vicon pose,
+  and the deviation model of ``config/mrclam.yaml`` fitted from them;
+* :func:`command_pieces` / :func:`preintegrate`: the EKF's motion model and noise between
+  two instants, for a batch smoother on the same models (``bench/mrclam_smoother.py``).
 """
 import collections
 import math
