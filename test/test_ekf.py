@@ -290,3 +290,10 @@ def test_velocity_ekf_predict_update_closed_form():
 def test_velocity_ekf_rejects_wrong_state_size():
     with pytest.raises(ValueError):
         TurtlebotVelocityEkf(np.zeros(2), np.eye(2))
+
+
+def test_compatibility_test_refuses_a_singular_innovation_covariance():
+    """A Z that numpy cannot solve is a refusal ('singular'), never an exception."""
+    f = ExtendedKalmanFilter(np.zeros(2), np.eye(2), gate_probability=0.99)
+    assert f.compatibilityTest(np.array([1.0, 1.0]), np.zeros((2, 2))) is False
+    assert f.last_gate.reason == 'singular' and not f.last_gate.accepted

@@ -375,9 +375,13 @@ class ExtendedKalmanFilter(object):
         z = np.asarray(z, dtype=float).reshape(-1)
         Z = np.asarray(Z, dtype=float)
         dof = int(z.shape[0])
-        with _quiet():
-            d2 = float(z.dot(np.linalg.solve(Z, z)))
         thr = self._threshold(dof)
+        try:
+            with _quiet():
+                d2 = float(z.dot(np.linalg.solve(Z, z)))
+        except np.linalg.LinAlgError:  # Z singular to working precision: refuse, never raise
+            self.last_gate = GateDecision(False, float('inf'), thr, dof, SINGULAR)
+            return False
         if not np.isfinite(d2):  # overflow: a numeric failure, not a gate
             self.last_gate = GateDecision(False, d2, thr, dof, NON_FINITE)
             return False
