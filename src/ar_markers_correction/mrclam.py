@@ -447,25 +447,16 @@ def run_events(evs, runner=None, **kwargs):
         (K, 3), ``cov`` (K, 3, 3), ``odom_t``, ``odom_pose`` (the input /odom pose at the
         message stamps), ``landmarks``, ``counters``, ``corrector`` (its rejection counts).
     """
-    from .pipeline_runner import PipelineRunner
+    from .pipeline_runner import PipelineRunner, feed
     runner = runner or PipelineRunner(**kwargs)
     out = {'t': [], 'pose': [], 'cov': [], 'odom_t': [], 'odom_pose': []}
-    for ev in evs:
-        if ev[0] == 'odom':
-            _, t, (v, w), pose = ev
-            _, status = runner.odom(t, v, w, pose)
-            if status not in ('ok', 'first', 'reset'):
-                continue
-            p, c = runner.ekf.pose()
-            out['t'].append(runner.ekf.t_odom)
-            out['pose'].append(p)
-            out['cov'].append(c)
-            out['odom_t'].append(t)
-            out['odom_pose'].append(pose)
-        else:
-            corrected = runner.correct(ev[2])
-            if corrected:
-                runner.frame(ev[1], corrected)
+    for t, pose, _ in feed(runner, evs):
+        p, c = runner.ekf.pose()
+        out['t'].append(runner.ekf.t_odom)
+        out['pose'].append(p)
+        out['cov'].append(c)
+        out['odom_t'].append(t)
+        out['odom_pose'].append(pose)
     res = dict((k, np.array(v)) for k, v in out.items())
     res['landmarks'] = runner.ekf.landmarks()
     res['counters'] = dict(runner.ekf.counters)

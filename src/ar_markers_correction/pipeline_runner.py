@@ -128,6 +128,24 @@ def sim_events(sim):
         yield ('frame',) + tuple(f)
 
 
+def feed(runner, events):
+    """Feed events (see :func:`sim_events`) to ``runner``.
+
+    Yields ``(t, odometry pose, noisy)`` after each odometry message the EKF accepted
+    (``noisy`` as :meth:`PipelineRunner.odom` returns it); frames go through the corrector.
+    """
+    for ev in events:
+        if ev[0] == 'odom':
+            _, t, (v, w), pose = ev
+            noisy, status = runner.odom(t, v, w, pose)
+            if noisy is not None and status in ('ok', 'first', 'reset'):
+                yield t, pose, noisy
+        else:
+            corrected = runner.correct(ev[2])
+            if corrected:
+                runner.frame(ev[1], corrected)
+
+
 def run_simulation(sim, **kwargs):
     """Run a simulated run through :class:`PipelineRunner` (kwargs go to it).
 
@@ -140,22 +158,13 @@ def run_simulation(sim, **kwargs):
     """
     runner = PipelineRunner(**kwargs)
     out = {'t': [], 'pose': [], 'cov': [], 'odom_pose': [], 'truth': []}
-    for ev in sim_events(sim):
-        if ev[0] == 'odom':
-            _, t, (v, w), pose = ev
-            noisy, status = runner.odom(t, v, w, pose)
-            if noisy is None or status not in ('ok', 'first', 'reset'):
-                continue
-            p, c = runner.ekf.pose()
-            out['t'].append(t)
-            out['pose'].append(p)
-            out['cov'].append(c)
-            out['odom_pose'].append(noisy[0])
-            out['truth'].append(pose)
-        else:
-            corrected = runner.correct(ev[2])
-            if corrected:
-                runner.frame(ev[1], corrected)
+    for t, pose, noisy in feed(runner, sim_events(sim)):
+        p, c = runner.ekf.pose()
+        out['t'].append(t)
+        out['pose'].append(p)
+        out['cov'].append(c)
+        out['odom_pose'].append(noisy[0])
+        out['truth'].append(pose)
     res = dict((k, np.array(v)) for k, v in out.items())
     res['landmarks'] = runner.ekf.landmarks()
     res['counters'] = dict(runner.ekf.counters)
