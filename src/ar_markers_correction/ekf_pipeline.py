@@ -111,6 +111,7 @@ from collections import OrderedDict
 import numpy as np
 
 from .filters import TurtlebotEkfSlam, TurtlebotVelocityEkf, VelocityIntegrator
+from .smoother import RunHistory, SmoothedRun, build_problem, solve as solve_smoothing
 from .transforms import se2_compose, se2_compose_jacobians
 
 
@@ -175,9 +176,16 @@ class EkfSlamPipeline(object):
     filter_classes : dict, optional
         ``{'TurtlebotVelocityEkf': cls, 'VelocityIntegrator': cls, 'TurtlebotEkfSlam': cls}``
         to run a student's classes instead of the package's.
+    history : bool
+        Record what the filter consumes (:attr:`history`, a :class:`smoother.RunHistory`,
+        restarted by every reset) so that :meth:`smooth` can re-estimate the whole
+        trajectory from all the data. Memory grows with the run (~100 bytes per odometry
+        message and per sighting).
     """
 
-    def __init__(self, params=None, filter_classes=None):
+    def __init__(self, params=None, filter_classes=None, history=False):
+        self.record_history = bool(history)
+        self.history = None
         self.params = merge_params(params)
         if self.params['integrator_noise'] not in ('twist', 'thesis', 'velocity'):
             raise ValueError("integrator_noise must be 'twist', 'thesis' or 'velocity', got %r"
@@ -228,6 +236,9 @@ class EkfSlamPipeline(object):
                 P0[i:i + len(b), i:i + len(b)] = b
                 i += len(b)
         self.slam = C['TurtlebotEkfSlam'](x0.copy(), P0)
+        if self.record_history:
+            self.history = RunHistory(x0[:3], P0[:3, :3], OrderedDict(
+                (int(i), (m, c)) for i, (m, c, _) in prior.items()))
         if hasattr(self.slam, 'gate_probability'):
             self.slam.gate_probability = float(p['gate_probability'])
         self.ids = [int(i) for i in prior]  # landmark index -> marker id
@@ -327,18 +338,29 @@ class EkfSlamPipeline(object):
         seg = (self.t_integrated, stamp, self.velocity.get_x())
         self._integrate_piece(self.integrator, seg[0], seg[1], seg[2])
         self.segments.append(seg)
+        if self.history is not None:
+            self.history.add_piece(seg[0], seg[1], seg[2], self._piece_extra())
         self.t_integrated = stamp
         horizon = stamp - float(self.params['max_marker_age'])
         while self.segments and self.segments[0][1] < horizon:
             a, b, v = self.segments.pop(0)
             self._integrate_piece(self.committed, a, b, v)
 
-    def _integrate_piece(self, integ, a, b, v):
+    def _piece_extra(self):
+        """What :meth:`_integrate_piece` reads from the filter's state besides the piece
+        (the velocity filter's variances for ``integrator_noise: thesis``), for the history."""
+        if self.params['integrator_noise'] == 'thesis':
+            return np.diag(self.velocity.get_P()).copy()
+        return None
+
+    def _integrate_piece(self, integ, a, b, v, extra=None):
+        """Integrate the twist ``v`` from ``a`` to ``b`` into ``integ`` (``extra``: the
+        recorded :meth:`_piece_extra`; None = the filter's current state)."""
         dt = min(b - a, float(self.params['max_dt']))
         if dt <= 0.0:
             return
         if self.params['integrator_noise'] == 'thesis':
-            Q = np.diag(np.diag(self.velocity.get_P()))
+            Q = np.diag(np.diag(self.velocity.get_P()) if extra is None else extra)
         elif self.params['integrator_noise'] == 'velocity':
             Q = np.diag(self.twist_sigma(v) ** 2) * (
                 4.0 * float(self.params['twist_noise_averaging']) / dt ** 3)
@@ -395,6 +417,8 @@ class EkfSlamPipeline(object):
         self.counters['frames'] += 1
         self._predict_slam_to(stamp)
         self._apply(stamp, markers)
+        if self.history is not None:
+            self.history.add_frame(stamp, self._sightings, self.slam.get_x()[:3])
         return 'ok'
 
     def _predict_slam_to(self, stamp):
@@ -448,6 +472,7 @@ class EkfSlamPipeline(object):
     def _apply(self, stamp, markers):
         ys, Rs, ss = [], [], []
         fresh = []
+        self._sightings = []
         for mid, xy, cov in markers:
             xy = np.asarray(xy, dtype=float).reshape(2)
             cov = np.asarray(cov, dtype=float).reshape(2, 2)
@@ -455,6 +480,7 @@ class EkfSlamPipeline(object):
                 self.counters['markers_non_finite'] += 1
                 continue
             R = self.measurement_covariance(cov, xy)
+            self._sightings.append((int(mid), xy, R))
             if int(mid) in self.index:
                 ys.append(xy); Rs.append(R); ss.append(self.index[int(mid)])
             else:
@@ -530,6 +556,29 @@ class EkfSlamPipeline(object):
             if stamp - self.candidates[mid][-1][0] > timeout:
                 del self.candidates[mid]
                 self.counters['candidates_dropped'] += 1
+
+    # -- smoothing -----------------------------------------------------------------------
+    def smooth(self, key_spacing=1.0, huber_k=None, max_rounds=20):
+        """The whole trajectory and map re-estimated from all the data so far.
+
+        Needs ``history=True``. The problem is the filter's own (its increments, R, priors,
+        ``gate_probability``); see :mod:`smoother`. ``key_spacing`` (s): the longest
+        interval between two key poses. The filter itself is not changed.
+
+        Returns
+        -------
+        smoother.SmoothedRun
+            ``t``/``pose``/``cov`` at the filter's pose times (its ``t_odom`` after each
+            odometry message), ``landmarks``, ``stats``.
+        """
+        if self.history is None:
+            raise RuntimeError('smooth() needs EkfSlamPipeline(..., history=True)')
+        pb = build_problem(self.history, self._new_integrator, self._integrate_piece,
+                           self.landmarks(), key_spacing)
+        kw = {} if huber_k is None else {'huber_k': float(huber_k)}
+        sol = solve_smoothing(pb, float(self.params['gate_probability']),
+                              max_rounds=max_rounds, **kw)
+        return SmoothedRun(pb, sol)
 
     # -- outputs -------------------------------------------------------------------------
     def pose(self):

@@ -57,11 +57,13 @@ class PipelineRunner(object):
         ``cam_*`` args of corrector.launch (default :data:`MOUNT_DEFAULTS`).
     noise : bool
         False: the EKF reads the odometry itself (corrector.launch ``noise:=false``).
+    history : bool
+        The EKF records its inputs for :meth:`ekf_pipeline.EkfSlamPipeline.smooth`.
     """
 
     def __init__(self, seed=1, ekf_params=None, noise_params=None, correction=True,
                  calibration_file='', accepted_ids=None, max_range=4.5, mount_args=None,
-                 noise=True, filter_classes=None):
+                 noise=True, filter_classes=None, history=False):
         model = (CalibrationModel.from_yaml(calibration_file) if calibration_file
                  else CalibrationModel.thesis_default())
         if not correction:
@@ -74,7 +76,7 @@ class PipelineRunner(object):
         self.noise_params = p
         self.noisy = NoisyOdometry(p['sigma_v'], p['sigma_w'], seed, p['max_dt'],
                                    p['reset_jump'], p['start_at_first_odom']) if noise else None
-        self.ekf = EkfSlamPipeline(ekf_params, filter_classes)
+        self.ekf = EkfSlamPipeline(ekf_params, filter_classes, history=history)
 
     def odom(self, stamp, v, w, pose):
         """One /odom message: returns ``(noisy, ekf_status)``.
