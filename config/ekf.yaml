@@ -10,6 +10,9 @@ filter_file: ''                # a student's filter classes (practice/); '' = th
 map_file: ''                   # save/restore the landmark map here ('' = off; see ekf_node)
 map_save_period: 10.0          # s between map saves (and one at shutdown)
 load_map: true                 # start from map_file when it exists
+smoother: false                # record the run so that ~smooth can re-estimate it all (ekf_node)
+smoother_period: 0.0           # s between automatic smoothings (0 = on request only)
+smoother_key_spacing: 1.0      # s, longest interval between two key poses of the smoother
 
 # velocity filter, state [vx, vy, w]
 velocity_P0: 0.05                        # initial variance

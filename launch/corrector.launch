@@ -17,6 +17,8 @@
   <arg name="filter_file" default="" doc="run a student's filter classes instead of the package's"/>
   <arg name="ekf_params" default="" doc="extra EKF parameters (YAML), e.g. config/ekf_sim.yaml"/>
   <arg name="map_file" default="" doc="save / restore the EKF's landmark map (YAML); '' = off"/>
+  <arg name="smoother" default="false" doc="record the run: rosservice call /turtlebotEKF/smooth re-estimates it with all the data"/>
+  <arg name="smoother_period" default="0.0" doc="s between automatic smoothings (0 = on request only)"/>
   <!-- camera mount base_link -> camera_aruco (camera optical frame: x right, y down, z forward) -->
   <arg name="camera_mount" default="true" doc="false when tf already has base_link -> camera_aruco"/>
   <arg name="cam_x" default="0.10"/> <arg name="cam_y" default="0.0"/> <arg name="cam_z" default="0.20"/>
@@ -85,6 +87,8 @@
     <arg name="filter_file" value="$(arg filter_file)"/>
     <arg name="extra_params" value="$(arg ekf_params)"/>
     <arg name="map_file" value="$(arg map_file)"/>
+    <arg name="smoother" value="$(arg smoother)"/>
+    <arg name="smoother_period" value="$(arg smoother_period)"/>
   </include>
   <include if="$(arg rviz)" file="$(find ar_markers_correction)/launch/rviz.launch"/>
 </launch>

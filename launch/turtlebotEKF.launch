@@ -5,6 +5,8 @@
   <arg name="odom_frame" default="odom_noise" doc="frame of the odometry on odom_topic"/>
   <arg name="filter_file" default="" doc="a student's filter classes (Python file)"/>
   <arg name="map_file" default="" doc="save / restore the landmark map in this YAML file"/>
+  <arg name="smoother" default="false" doc="record the run; ~smooth re-estimates it with all the data"/>
+  <arg name="smoother_period" default="0.0" doc="s between automatic smoothings (0 = on request)"/>
   <arg name="params" default="$(find ar_markers_correction)/config/ekf.yaml"/>
   <arg name="extra_params" default="" doc="a YAML loaded after params (e.g. config/ekf_sim.yaml)"/>
   <node pkg="ar_markers_correction" type="turtlebotEKF.py" name="turtlebotEKF" output="screen">
@@ -14,6 +16,8 @@
     <param name="odom_frame" value="$(arg odom_frame)"/>
     <param name="filter_file" value="$(arg filter_file)"/>
     <param name="map_file" value="$(arg map_file)"/>
+    <param name="smoother" value="$(arg smoother)"/>
+    <param name="smoother_period" value="$(arg smoother_period)"/>
     <remap from="odom" to="$(arg odom_topic)"/>
     <remap from="correctedPosition" to="/correctedPosition"/>
   </node>

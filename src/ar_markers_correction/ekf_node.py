@@ -20,6 +20,17 @@ ROS Parameters (defaults in ``config/ekf.yaml``)
     True) a node that starts and finds it starts from that map (relocalising with
     ``relocalization_sigma``), so a restart loses nothing. '' = off. A bad file is logged as an
     error and the node starts with an empty map.
+~smoother : bool, False
+    Record the run (``EkfSlamPipeline(history=True)``) so that it can be smoothed: the whole
+    trajectory and map re-estimated from all the data (:mod:`smoother`; on the MRCLAM data it
+    halves the EKF's trajectory error). Memory grows with the run (~100 bytes per odometry
+    message and per sighting: ~25 MB an hour at 50 Hz); the EKF's own outputs do not change.
+~smoother_period : float, 0.0
+    With ``~smoother``: seconds between two automatic smoothings (in a background thread;
+    0 = only on request, see the ``~smooth`` service). A smoothing of a 15-minute run takes
+    ~5 s of one core.
+~smoother_key_spacing : float, 1.0
+    Seconds, the longest interval between two key poses of the smoother.
 ~filter_file : str, ''
     A Python file defining ``TurtlebotVelocityEkf``, ``VelocityIntegrator`` and/or
     ``TurtlebotEkfSlam`` (a student's practice); the classes found replace the package's.
@@ -40,23 +51,37 @@ Publishers
     WARN while something is being dropped.
 ~pose (nav_msgs/Odometry)
     Robot pose in ``~map_frame`` with its covariance (x, y, yaw filled; z, roll, pitch
-    fixed by the planar model: 1e-9) and the filtered twist with its covariance.
+    fixed by the planar model: 1e-9) and the filtered twist with its covariance. Stamped
+    with the time it refers to: the odometry's stamp + ``odom_delay`` (0 by default).
 ~path (nav_msgs/Path)
 ~landmarks (visualization_msgs/MarkerArray)
     Per landmark: a cylinder at the estimate, its id as text, its 95 % covariance ellipse.
 ~map (ar_markers_correction/LandmarkArray, latched)
     Ids, estimates and covariances of the landmarks, for tools.
+~path_smoothed (nav_msgs/Path, latched), ~map_smoothed (LandmarkArray, latched)
+    With ``~smoother``: after each smoothing, the smoothed key poses (every marker frame and
+    at least every ``~smoother_key_spacing`` s) and the smoothed map.
+
+Services
+--------
+~smooth (std_srvs/Trigger)
+    With ``~smoother``: smooth now, publish ``~path_smoothed`` / ``~map_smoothed``; the
+    response says how many keys, sightings and gated sightings, and how long it took.
+    ``success`` is False (with the reason) without ``~smoother``, before any odometry, or
+    while another smoothing runs.
 """
 import importlib.util
 import math
 import os
 import threading
+import time
 
 import numpy as np
 import rospy
 import tf2_ros
 from geometry_msgs.msg import Point, PoseStamped, TransformStamped
 from nav_msgs.msg import Odometry, Path
+from std_srvs.srv import Trigger, TriggerResponse
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ar_markers_correction.msg import Landmark, LandmarkArray, PointArray
@@ -78,6 +103,9 @@ NODE_DEFAULTS = {
     'map_file': '',
     'map_save_period': 10.0,
     'load_map': True,
+    'smoother': False,
+    'smoother_period': 0.0,
+    'smoother_key_spacing': 1.0,
 }
 #: Filter counters that deserve a (throttled) warning when they grow.
 COUNTER_TEXT = {
@@ -183,6 +211,22 @@ def landmark_array_msg(stamp, frame, pipeline):
     return arr
 
 
+def smoothed_map_msg(stamp, frame, run):
+    """LandmarkArray of a :class:`smoother.SmoothedRun`'s map (``observations``: the
+    sightings inside the smoother's gate)."""
+    arr = LandmarkArray()
+    arr.header.stamp = stamp
+    arr.header.frame_id = frame
+    for mid, (mean, cov) in run.landmarks.items():
+        l = Landmark()
+        l.id = int(mid)
+        l.position.x, l.position.y = float(mean[0]), float(mean[1])
+        l.covariance = [float(v) for v in np.asarray(cov).reshape(-1)]
+        l.observations = int(run.observations.get(int(mid), 0))
+        arr.landmarks.append(l)
+    return arr
+
+
 def markers_from_points(msg, base_frame):
     """The pipeline's marker list from a PointArray: ``([(id, xy, cov)], [bad frames])``.
 
@@ -211,7 +255,10 @@ class EkfSlamNode(object):
             classes = load_filter_classes(self.cfg['filter_file'])
             rospy.loginfo('turtlebotEKF: using %s from %s', ', '.join(sorted(classes)),
                           self.cfg['filter_file'])
-        self.filter = EkfSlamPipeline(filter_params, classes)
+        self.filter = EkfSlamPipeline(filter_params, classes, history=self.cfg['smoother'])
+        self.smoothing = threading.Lock()   # one smoothing at a time
+        # the pose after an odometry message stamped t is the pose at t + odom_delay
+        self.delay = rospy.Duration.from_sec(float(self.filter.params['odom_delay']))
         self.saved_updates = None
         if self.cfg['map_file'] and self.cfg['load_map'] and os.path.exists(self.cfg['map_file']):
             try:
@@ -239,6 +286,14 @@ class EkfSlamNode(object):
             self.map_timer = rospy.Timer(rospy.Duration(float(self.cfg['map_save_period'])),
                                          lambda _: self.save_map())
             rospy.on_shutdown(self.save_map)
+        self.pub_path_smoothed = rospy.Publisher('~path_smoothed', Path, queue_size=1,
+                                                 latch=True)
+        self.pub_map_smoothed = rospy.Publisher('~map_smoothed', LandmarkArray, queue_size=1,
+                                                latch=True)
+        self.srv_smooth = rospy.Service('~smooth', Trigger, lambda _: self.smooth())
+        if self.cfg['smoother'] and float(self.cfg['smoother_period']) > 0.0:
+            self.smooth_timer = rospy.Timer(rospy.Duration(float(self.cfg['smoother_period'])),
+                                            lambda _: self.smooth())
         self.diagnostics = Diagnostics('turtlebotEKF', self._counters, self.drops)
         self.sub_odom = rospy.Subscriber('odom', Odometry, self.on_odom, queue_size=100)
         self.sub_markers = rospy.Subscriber('correctedPosition', PointArray, self.on_markers,
@@ -261,7 +316,7 @@ class EkfSlamNode(object):
                     self._publish_map(rospy.Time.from_sec(applied[-1]))
                 for st, res in self.filter.frames_applied:
                     self._report(res, 'marker frame at %.3f s' % st)
-                self._publish_pose(msg.header.stamp)
+                self._publish_pose(msg.header.stamp + self.delay)
             if status == 'reset':
                 self._publish_map(msg.header.stamp)   # the latched map would keep the old one
 
@@ -283,8 +338,8 @@ class EkfSlamNode(object):
                 # (or at the image when it is newer); with that message's own stamp: a
                 # round trip through a float second moves a stamp by up to a microsecond
                 t_pose = self.filter.t_integrated
-                if t_pose == self.last_odom.header.stamp.to_sec():
-                    self._publish_pose(self.last_odom.header.stamp)
+                if t_pose == self.last_odom.header.stamp.to_sec() + self.delay.to_sec():
+                    self._publish_pose(self.last_odom.header.stamp + self.delay)
                 elif t_pose == stamp.to_sec():
                     self._publish_pose(stamp)
                 else:
@@ -376,6 +431,56 @@ class EkfSlamNode(object):
             self.saved_updates = updates
         except (IOError, OSError) as err:
             self.drops.count('map_not_saved', 'cannot write %s (%s)' % (self.cfg['map_file'], err))
+
+    def smooth(self):
+        """Smooth the run so far and publish it (the ``~smooth`` service, the timer).
+
+        The history is copied under the filter's lock and solved outside it, so odometry
+        and markers keep flowing. Returns a std_srvs/TriggerResponse.
+        """
+        if not self.cfg['smoother']:
+            return TriggerResponse(False, 'smoothing is off: start turtlebotEKF with '
+                                          '~smoother:=true')
+        if not self.smoothing.acquire(False):
+            return TriggerResponse(False, 'a smoothing is already running')
+        try:
+            with self.lock:
+                if self.filter.history is None or not len(self.filter.history):
+                    return TriggerResponse(False, 'nothing to smooth yet (no odometry)')
+                snapshot = self.filter.history_snapshot()
+            t0 = time.time()
+            try:
+                run = self.filter.smooth(float(self.cfg['smoother_key_spacing']),
+                                         snapshot=snapshot)
+            except (ValueError, RuntimeError, np.linalg.LinAlgError) as err:
+                self.drops.count('smoothing_failed', 'smoothing failed: %s' % err)
+                return TriggerResponse(False, 'smoothing failed: %s' % err)
+            self._publish_smoothed(run)
+            st = run.stats
+            text = ('smoothed %.1f s: %d keys, %d landmarks, %d sightings (%d outside the gate) '
+                    'in %.2f s' % (run.key_t[-1] - run.key_t[0], st['keys'], st['landmarks'],
+                                   st['sightings'], st['dropped'], time.time() - t0))
+            rospy.loginfo('turtlebotEKF: %s', text)
+            return TriggerResponse(True, text)
+        finally:
+            self.smoothing.release()
+
+    def _publish_smoothed(self, run):
+        frame = self.cfg['map_frame']
+        stamp = rospy.Time.from_sec(float(run.key_t[-1]))
+        path = Path()
+        path.header.stamp = stamp
+        path.header.frame_id = frame
+        for t, p in zip(run.key_t, run.key_pose):
+            ps = PoseStamped()
+            ps.header.stamp = rospy.Time.from_sec(float(t))
+            ps.header.frame_id = frame
+            ps.pose.position.x, ps.pose.position.y = float(p[0]), float(p[1])
+            o = ps.pose.orientation
+            o.x, o.y, o.z, o.w = yaw_to_quaternion(float(p[2]))
+            path.poses.append(ps)
+        self.pub_path_smoothed.publish(path)
+        self.pub_map_smoothed.publish(smoothed_map_msg(stamp, frame, run))
 
     def spin(self):
         rospy.spin()

@@ -558,12 +558,21 @@ class EkfSlamPipeline(object):
                 self.counters['candidates_dropped'] += 1
 
     # -- smoothing -----------------------------------------------------------------------
-    def smooth(self, key_spacing=1.0, huber_k=None, max_rounds=20):
+    def history_snapshot(self):
+        """A copy of :attr:`history` and of the map that later messages do not change
+        (cheap: the recorded items are never modified), for :meth:`smooth` in another
+        thread than the one feeding the filter."""
+        if self.history is None:
+            raise RuntimeError('smoothing needs EkfSlamPipeline(..., history=True)')
+        return self.history.snapshot(), self.landmarks()
+
+    def smooth(self, key_spacing=1.0, huber_k=None, max_rounds=20, snapshot=None):
         """The whole trajectory and map re-estimated from all the data so far.
 
         Needs ``history=True``. The problem is the filter's own (its increments, R, priors,
         ``gate_probability``); see :mod:`smoother`. ``key_spacing`` (s): the longest
-        interval between two key poses. The filter itself is not changed.
+        interval between two key poses; ``snapshot``: a :meth:`history_snapshot` (default:
+        the history now). The filter itself is not changed.
 
         Returns
         -------
@@ -571,10 +580,9 @@ class EkfSlamPipeline(object):
             ``t``/``pose``/``cov`` at the filter's pose times (its ``t_odom`` after each
             odometry message), ``landmarks``, ``stats``.
         """
-        if self.history is None:
-            raise RuntimeError('smooth() needs EkfSlamPipeline(..., history=True)')
-        pb = build_problem(self.history, self._new_integrator, self._integrate_piece,
-                           self.landmarks(), key_spacing)
+        history, landmarks = snapshot if snapshot is not None else self.history_snapshot()
+        pb = build_problem(history, self._new_integrator, self._integrate_piece, landmarks,
+                           key_spacing)
         kw = {} if huber_k is None else {'huber_k': float(huber_k)}
         sol = solve_smoothing(pb, float(self.params['gate_probability']),
                               max_rounds=max_rounds, **kw)

@@ -12,6 +12,19 @@ published after an update is the one at the newest odometry; the pipeline applie
 frame at its own stamp (see ``ekf_pipeline``), so the estimate is the same up to that
 ordering. The camera mount is the static transform ``corrector.launch`` would publish (the
 ``cam_*`` args).
+
+Stamps: each ``/turtlebotEKF/pose`` carries the time the estimate refers to, the odometry
+message's stamp plus the EKF's ``odom_delay`` (0 but for command-driven robots such as
+MRCLAM's, where the pose after a command stamped ``t`` is the pose at ``t + odom_delay``);
+``turtlebotEKF.py`` stamps its poses the same way.
+
+Smoothing (``smooth=True``, ``run_offline --smooth``): the EKF records its inputs and, at the
+end of the bag, :meth:`ekf_pipeline.EkfSlamPipeline.smooth` re-estimates the whole run; the
+output bag gets ``/turtlebotEKF/pose_smoothed`` (nav_msgs/Odometry, one per
+``/turtlebotEKF/pose``, same stamps, the smoothed pose and its marginal covariance; twist
+left zero) and ``/turtlebotEKF/map_smoothed`` (LandmarkArray), so that ``scripts/evaluate
+--estimate-topic /turtlebotEKF/pose_smoothed --map-topic /turtlebotEKF/map_smoothed``
+scores the smoothed run like the filter's.
 """
 import numpy as np
 import rosbag
@@ -20,7 +33,7 @@ from nav_msgs.msg import Odometry
 
 from ar_markers_correction.msg import BetterPoints, PointArray
 
-from .ekf_node import landmark_array_msg, pose_msg
+from .ekf_node import landmark_array_msg, pose_msg, smoothed_map_msg
 from .odom_noise import pose_covariance_6x6, twist_covariance_6x6
 from .pipeline_runner import PipelineRunner
 from .transforms import quaternion_to_yaw, yaw_to_quaternion
@@ -45,7 +58,7 @@ def _input_messages(bag_path, odom_topic, markers_topic, truth_topic):
 
 def run_bag(in_bag, out_bag=None, progress=None, odom_topic='/odom',
             markers_topic='/ar_detector/ar_markers', truth_topic='/ground_truth/markers',
-            **runner_args):
+            smooth=False, smoother_key_spacing=1.0, **runner_args):
     """Run the pipeline on ``in_bag``; write the outputs to ``out_bag`` when given.
 
     ``runner_args`` go to :class:`pipeline_runner.PipelineRunner` (seed, ekf_params,
@@ -55,14 +68,18 @@ def run_bag(in_bag, out_bag=None, progress=None, odom_topic='/odom',
     -------
     dict
         ``t`` (K,), ``pose`` (K, 3), ``cov`` (K, 3, 3) of the estimate after each odometry
-        message, ``landmarks`` (the final ``EkfSlamPipeline.landmarks()``), ``counters``.
+        message (``t``: the stamps the poses carry, see the module docstring),
+        ``landmarks`` (the final ``EkfSlamPipeline.landmarks()``), ``counters``; with
+        ``smooth``: ``smoothed``, the :class:`smoother.SmoothedRun`, and ``smoothed_pose``,
+        ``smoothed_cov`` at ``t``.
     """
-    runner = PipelineRunner(**runner_args)
+    runner = PipelineRunner(history=smooth, **runner_args)
+    delay = rospy.Duration.from_sec(float(runner.ekf.params['odom_delay']))
     sigma = runner.noise_params
     twist_cov = [float(v) for v in twist_covariance_6x6(sigma['sigma_v'], sigma['sigma_w'])]
     items = _input_messages(in_bag, odom_topic, markers_topic, truth_topic)
     out = rosbag.Bag(out_bag, 'w') if out_bag else None
-    ts, poses, covs = [], [], []
+    ts, poses, covs, ekf_t, stamps = [], [], [], [], []
     try:
         for k, (stamp, _, _, topic, msg) in enumerate(items):
             if progress is not None and k % 500 == 0:
@@ -80,9 +97,11 @@ def run_bag(in_bag, out_bag=None, progress=None, odom_topic='/odom',
                 if noisy is None or status not in ('ok', 'first', 'reset'):
                     continue
                 pose, cov = runner.ekf.pose()
-                ts.append(stamp)
+                ts.append(stamp + delay.to_sec())
                 poses.append(pose)
                 covs.append(cov)
+                ekf_t.append(runner.ekf.t_odom)
+                stamps.append(msg.header.stamp + delay)
                 if out:
                     t = msg.header.stamp
                     applied = [s for s, res in runner.ekf.frames_applied if res == 'ok']
@@ -91,8 +110,9 @@ def run_bag(in_bag, out_bag=None, progress=None, odom_topic='/odom',
                         out.write('/turtlebotEKF/map', landmark_array_msg(st, 'map', runner.ekf), t)
                     out.write(odom_topic, msg, t)
                     out.write('/odomNoise', _noisy_msg(msg, noisy, twist_cov), t)
-                    out.write('/turtlebotEKF/pose', pose_msg(t, 'map', 'base_link', pose, cov,
-                                                             *runner.ekf.velocity_estimate()), t)
+                    out.write('/turtlebotEKF/pose', pose_msg(t + delay, 'map', 'base_link', pose,
+                                                             cov, *runner.ekf.velocity_estimate()),
+                              t)
                 continue
             # a marker frame, through the corrector as dataGetter.py does it
             corrected = runner.correct([(m.id, m.pose.position.x, m.pose.position.y,
@@ -108,13 +128,25 @@ def run_bag(in_bag, out_bag=None, progress=None, odom_topic='/odom',
                 if status == 'ok':
                     out.write('/turtlebotEKF/map', landmark_array_msg(mstamp, 'map', runner.ekf),
                               mstamp)
+        res = {'t': np.array(ts), 'pose': np.array(poses), 'cov': np.array(covs),
+               'landmarks': runner.ekf.landmarks(), 'counters': dict(runner.ekf.counters)}
+        if smooth and len(ts):
+            run = runner.ekf.smooth(smoother_key_spacing)
+            sp, sc = run.poses_at(ekf_t)
+            res.update(smoothed=run, smoothed_pose=sp, smoothed_cov=sc)
+            if out:
+                zero = (np.zeros(3), np.zeros((3, 3)))
+                for st, p, c in zip(stamps, sp, sc):
+                    out.write('/turtlebotEKF/pose_smoothed',
+                              pose_msg(st, 'map', 'base_link', p, c, *zero), st)
+                last = stamps[-1]
+                out.write('/turtlebotEKF/map_smoothed', smoothed_map_msg(last, 'map', run), last)
     finally:
         if out:
             out.close()
     if progress is not None:
         progress(1.0)
-    return {'t': np.array(ts), 'pose': np.array(poses), 'cov': np.array(covs),
-            'landmarks': runner.ekf.landmarks(), 'counters': dict(runner.ekf.counters)}
+    return res
 
 
 def _noisy_msg(msg, noisy, twist_cov):

@@ -99,6 +99,14 @@ class RunHistory(object):
                                            for i, y, R in sightings],
                             np.asarray(filtered_pose, dtype=float).reshape(3).copy()))
 
+    def snapshot(self):
+        """A copy that later :meth:`add_piece` / :meth:`add_frame` calls do not change."""
+        out = RunHistory(self.pose0, self.cov0, self.prior_landmarks)
+        out.t0 = self.t0
+        out.pieces = list(self.pieces)
+        out.frames = list(self.frames)
+        return out
+
     @property
     def t_end(self):
         return self.pieces[-1][1] if self.pieces else self.t0
@@ -552,6 +560,7 @@ class SmoothedRun(object):
         At every odometry piece end (the EKF's pose times): key pose ⊕ the odometry since.
     key_t, key_pose, key_cov : the key poses and their marginals.
     landmarks : OrderedDict id → (mean (2,), cov (2, 2)).
+    observations : dict id → number of its sightings inside the gate.
     stats : dict.
     """
 
@@ -563,6 +572,9 @@ class SmoothedRun(object):
                                      for j, i in enumerate(pb.lm_ids))
         self.stats = sol['stats']
         self.kept = sol['kept']
+        counts = np.bincount(pb.s_lm[self.kept], minlength=len(pb.lm_ids)) if len(
+            pb.s_lm) else np.zeros(len(pb.lm_ids), dtype=int)
+        self.observations = dict((int(i), int(counts[j])) for j, i in enumerate(pb.lm_ids))
         st, sk, sd, sc = pb.samples
         self.t = st
         pose = np.zeros((len(st), 3))
