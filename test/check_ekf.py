@@ -20,6 +20,11 @@ NaN marker positions and deviations, an empty PointArray, markers in the camera 
 odometry and a marker frame older than what was processed, and a stamp jump back by 10 s
 (the node must warn that it resets; pose back to the initial one, path and map emptied).
 The node must stay alive (rosnode ping) and every pose it published finite.
+
+Before the bad inputs, the ``~smooth`` service (the node runs with ``smoother:=true``): the
+smoothed key poses must be closer to the truth (RMS) than the EKF's poses, start and end at
+the run's stamps with no gap over ``~smoother_key_spacing``, and the smoothed map hold the
+same landmarks within ``LANDMARK_TOL``.
 """
 import math
 import sys
@@ -32,6 +37,7 @@ import rosnode
 import rospy
 import rostest
 from nav_msgs.msg import Odometry, Path
+from std_srvs.srv import Trigger
 from rosgraph_msgs.msg import Log
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -208,6 +214,44 @@ class TestEkfNode(unittest.TestCase):
         self.assert_good_covariance(msg.pose.covariance, 'pose after %s' % what)
 
     # -- the test ----------------------------------------------------------------------
+    def check_smoothing(self, stamps, truth, rms_ekf, ids):
+        """``~smooth``: the smoothed key poses beat the EKF's poses against the truth, the
+        smoothed map has the same landmarks, within tolerance."""
+        rospy.wait_for_service(NODE + '/smooth', TIMEOUT)
+        got = {}
+        subs = [rospy.Subscriber(NODE + '/path_smoothed', Path, lambda m: got.update(path=m)),
+                rospy.Subscriber(NODE + '/map_smoothed', LandmarkArray,
+                                 lambda m: got.update(map=m))]
+        res = rospy.ServiceProxy(NODE + '/smooth', Trigger)()
+        self.assertTrue(res.success, res.message)
+        wait_until(lambda: 'path' in got and 'map' in got, TIMEOUT, 'the smoothed path and map')
+        for sub in subs:
+            sub.unregister()
+        path, smap = got['path'], got['map']
+        self.assertEqual(path.header.frame_id, 'map')
+        key_t = [ps.header.stamp.to_sec() for ps in path.poses]
+        self.assertTrue(all(b > a for a, b in zip(key_t[:-1], key_t[1:])))
+        self.assertLessEqual(max(np.diff(key_t)), rospy.get_param(NODE + '/smoother_key_spacing')
+                             + 1e-6)
+        self.assertAlmostEqual(key_t[0], stamps[0], delta=1e-6)
+        self.assertAlmostEqual(key_t[-1], stamps[-1], delta=1e-6)
+        errs = [math.hypot(ps.pose.position.x - sc.truth_at(stamps, truth, t)[0],
+                           ps.pose.position.y - sc.truth_at(stamps, truth, t)[1])
+                for ps, t in zip(path.poses, key_t)]
+        rms_s = float(np.sqrt(np.mean(np.square(errs))))
+        worst = 0.0
+        self.assertEqual(sorted(l.id for l in smap.landmarks), ids)
+        for l in smap.landmarks:
+            err = math.hypot(l.position.x - sc.LANDMARKS[l.id][0],
+                             l.position.y - sc.LANDMARKS[l.id][1])
+            worst = max(worst, err)
+            self.assertLess(err, LANDMARK_TOL, 'smoothed landmark %d off by %.3f m' % (l.id, err))
+            self.assertGreater(float(np.min(np.linalg.eigvalsh(
+                np.array(l.covariance).reshape(2, 2)))), 0.0)
+        rospy.loginfo('check_ekf: %s; key poses RMS %.4f m (EKF poses %.4f m), largest smoothed '
+                      'landmark error %.3f m', res.message, rms_s, rms_ekf, worst)
+        self.assertLess(rms_s, rms_ekf, 'the smoothed trajectory is not better than the EKF')
+
     def test_ekf(self):
         run = sc.make_run(SEED)
         stamps, truth = run['truth']
@@ -315,6 +359,9 @@ class TestEkfNode(unittest.TestCase):
                         'the path does not grow: %s' % path_lengths)
         self.assertGreaterEqual(len(path.poses), int(0.9 * sc.DURATION / 0.2))
         rospy.loginfo('check_ekf: path lengths %s', path_lengths)
+
+        # -- smoothing (~smoother: true in ekf.test): the ~smooth service --------------------
+        self.check_smoothing(stamps, truth, rms, ids)
 
         # -- bad inputs -------------------------------------------------------------------
         n_landmarks = len(lm.landmarks)
