@@ -491,6 +491,24 @@ def test_key_times_cover_frames_and_respect_the_spacing(seed):
     for spacing in (None, 0.0):
         keys = key_times(t0, t_end, frames, spacing)
         np.testing.assert_array_equal(keys, np.unique(np.concatenate([[t0], inside, [t_end]])))
+    # with boundaries (odometry piece ends, here 0.02-0.3 s apart, one 2.5 s piece): fillers
+    # only at boundaries, gaps within the spacing except across the long piece
+    bnd = np.cumsum(np.concatenate([[t0], rng.uniform(0.02, 0.3, 400)]))
+    bnd = bnd[bnd < t_end]
+    long_a = bnd[len(bnd) // 2]
+    bnd = np.concatenate([bnd[bnd <= long_a], bnd[bnd >= long_a + 2.5]])
+    bnd = np.append(bnd[1:], t_end)
+    for spacing in (0.37, 1.0, 3.0):
+        keys = key_times(t0, t_end, frames, spacing, bnd)
+        assert keys[0] == t0 and keys[-1] == t_end and np.all(np.diff(keys) > 0)
+        assert np.all(np.isin(inside, keys))
+        fillers = np.setdiff1d(keys, np.concatenate([[t0, t_end], inside]))
+        assert len(fillers) and np.all(np.isin(fillers, bnd))
+        gaps = np.diff(keys)
+        over = np.flatnonzero(gaps > spacing * (1 + 1e-9))
+        for i in over:   # only where no boundary lies within the spacing
+            inner = bnd[(bnd > keys[i]) & (bnd < keys[i + 1])]
+            assert len(inner) == 0 or inner[0] - keys[i] > spacing, (spacing, keys[i], inner[:3])
 
 
 # --------------------------------------------------------- build_problem, toy history
@@ -549,8 +567,11 @@ def test_build_problem_on_a_toy_history():
     ekf_map = {9: (np.array([3.0, 3.0]), np.eye(2) * 0.01), 7: (np.array([2.5, 0.5]),
                                                                  np.eye(2) * 0.01)}
     pb = build_problem(h, ToyIntegrator, toy_integrate, ekf_map, key_spacing=0.5)
-    keys = key_times(stamps[0], stamps[-1], f_t, 0.5)
+    keys = key_times(stamps[0], stamps[-1], f_t, 0.5, stamps[1:])
     np.testing.assert_array_equal(pb.key_t, keys)
+    # fillers only at piece ends: no piece is split but at a frame
+    fillers = sorted(set(keys) - set(f_t) - {stamps[0], stamps[-1]})
+    assert fillers and set(fillers) <= set(stamps[1:])
     K = len(keys)
     for k in range(K - 1):
         d, P = toy_increment(h.pieces, keys[k], keys[k + 1])
@@ -651,11 +672,10 @@ def test_smoothed_odometry_only_run_is_the_filter_s_dead_reckoning():
     assert e_pose < 1e-9 and e_cov < 1e-7, (e_pose, e_cov)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    'smoother.build_problem (lines 187-190) splits an odometry piece at a filler key that the '
-    'EKF integrated in one piece: the Euler step (and the twist-noise Q ~ 1/dt^2) change, so '
-    'the smoothed dead reckoning departs from the filter\'s: measured 1.8e-5 m in the pose and '
-    '1.2e-5 in the covariance (of 1.6e-3) on this 12 s run'))
+# Filler keys are taken at odometry stamps (key_times' boundaries), so they never split a
+# piece the EKF integrated whole: with jittered stamps (fillers cannot fall on a regular grid)
+# the smoothed dead reckoning is still the filter's own. Before the fix (fillers at exact
+# 1 s steps, inside pieces) this measured 1.8e-5 m in the pose and 1.2e-5 in the covariance.
 def test_filler_keys_inside_odometry_pieces_keep_the_filter_s_dead_reckoning():
     pipe, T, P, C = odometry_only(jittered_stamps(2), 2)
     sm, e_pose, e_cov = compare_with_dead_reckoning(pipe, T, P, C, 1.0)

@@ -17,7 +17,8 @@ The problem, term for term the EKF's own (the same models, nothing re-tuned)
 base_link with the R the filter used, the filter's pose after the update)``, plus the
 initial pose prior and a prior map. :func:`build_problem` turns it into
 
-* key poses at the start, at every frame and at least every ``key_spacing`` seconds;
+* key poses at the start, at every frame and at least every ``key_spacing`` seconds (at
+  odometry stamps: a longer single odometry piece is not split);
 * between consecutive keys, the odometry pieces integrated by the pipeline's own integrator
   (so the increment and its covariance are exactly what the EKF predicted with), as the
   factor ``e = (⊖x_k ⊕ x_{k+1}) - Δ``, information ``P_Δ⁻¹``;
@@ -137,19 +138,36 @@ class Problem(object):
         self.samples = None      # (t (N,), key (N,), increment since the key (N, 3), cov)
 
 
-def key_times(t0, t_end, frame_times, spacing):
+def key_times(t0, t_end, frame_times, spacing, boundaries=None):
     """Keys: ``t0``, every frame stamp, ``t_end``, and fillers so that no gap exceeds
-    ``spacing`` (s; ``None`` or <= 0: no fillers)."""
+    ``spacing`` (s; ``None`` or <= 0: no fillers).
+
+    ``boundaries`` (sorted stamps, optional): fillers are taken only from these (the ends of
+    the odometry pieces), so that a filler never splits a piece the EKF integrated whole —
+    splitting one would change its Euler step and, with the per-message twist noise, its
+    covariance. Each filler is then the latest boundary within ``spacing`` of the previous
+    key (the earliest one after it when none is), and a gap exceeds ``spacing`` only where a
+    single piece does.
+    """
     keys = [float(t0)]
+    bnd = None if boundaries is None else np.asarray(boundaries, dtype=float)
     for t in sorted(set(float(f) for f in frame_times if t0 < f <= t_end)) + [float(t_end)]:
         if t <= keys[-1]:
             continue
-        if spacing and spacing > 0:
+        if spacing and spacing > 0 and bnd is None:
             n = int(math.ceil((t - keys[-1]) / spacing - 1e-9))
             step = (t - keys[-1]) / max(n, 1)
             base = keys[-1]
             for i in range(1, n):
                 keys.append(base + i * step)
+        elif spacing and spacing > 0:
+            while t - keys[-1] > spacing:
+                i = int(np.searchsorted(bnd, keys[-1] + spacing, side='right')) - 1
+                if i < 0 or bnd[i] <= keys[-1]:
+                    i = int(np.searchsorted(bnd, keys[-1], side='right'))
+                if i >= len(bnd) or bnd[i] >= t:
+                    break
+                keys.append(float(bnd[i]))
         keys.append(t)
     return np.array(keys)
 
@@ -174,7 +192,8 @@ def build_problem(history, new_integrator, integrate_piece, landmarks=None,
         raise ValueError('the run history is empty: nothing to smooth')
     pb = Problem()
     frames = [f for f in history.frames if history.t0 <= f[0] <= history.t_end]
-    keys = key_times(history.t0, history.t_end, [f[0] for f in frames], key_spacing)
+    keys = key_times(history.t0, history.t_end, [f[0] for f in frames], key_spacing,
+                     [p[1] for p in history.pieces])
     K = len(keys)
     inc = np.zeros((K - 1, 3))
     inc_cov = np.zeros((K - 1, 3, 3))
