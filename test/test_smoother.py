@@ -784,3 +784,46 @@ def test_smoothed_key_pose_nees_is_sane(runs):
         assert np.all(np.isfinite(v))
         values.append(float(np.mean(v)))
     assert 0.75 <= np.mean(values) <= 6.0, values
+
+
+# ------------------------------------------------- prior map and reset (the node's cases)
+def test_smoothing_on_a_prior_map_and_after_a_reset(runs):
+    """A second session started on the first one's map (``set_prior_map``): the smoother
+    keeps the prior landmarks (their priors hold the map where the first session left it:
+    no landmark moves by more than 3 σ of its prior) and beats that session's EKF; a time
+    jump back resets the history with the filter (only what follows is smoothed)."""
+    first = runs[0]
+    prior = first['ekf'].map_entries()
+    run = dict((r['name'], r) for r in bundled.RUNS)[WORLD]
+    w = simulator.load_world(os.path.join(ROOT, run['world']))
+    _, calibration, correction = bundled.variants(run)[0]
+    sim = simulator.simulate(w, seed=150, laps=1)
+    runner = PipelineRunner(seed=250, correction=correction, accepted_ids=w.accepted_ids,
+                            calibration_file=bundled.path(calibration),
+                            ekf_params=bundled.ekf_sim_params(), history=True)
+    runner.ekf.set_prior_map(prior)
+    t, pose, truth = [], [], []
+    for tt, tp, _ in feed(runner, sim_events(sim)):
+        t.append(tt)
+        pose.append(runner.ekf.pose()[0])
+        truth.append(tp)
+    t, pose, truth = np.array(t), np.array(pose), np.array(truth)
+    sm = runner.ekf.smooth()
+    assert sorted(sm.landmarks) == sorted(prior)
+    for mid, (m, c, _) in prior.items():
+        d = sm.landmarks[mid][0] - m
+        assert float(d.dot(np.linalg.solve(c, d))) < 9.0, (mid, d)
+    sp, _ = sm.poses_at(t)
+    ate_ekf = np.sqrt(np.mean(np.sum((pose[:, :2] - truth[:, :2]) ** 2, axis=1)))
+    ate_s = np.sqrt(np.mean(np.sum((sp[:, :2] - truth[:, :2]) ** 2, axis=1)))
+    assert ate_s < ate_ekf, (ate_s, ate_ekf)
+    # a jump back by 10 s: the filter resets and so does its history
+    n_before = len(runner.ekf.history)
+    t_new = float(t[-1]) - 10.0
+    for k in range(50):
+        runner.odom(t_new + 0.02 * k, 0.1, 0.0, (0.0, 0.0, 0.0))
+    assert runner.ekf.counters['resets'] == 1
+    h = runner.ekf.history
+    assert len(h) == 49 < n_before and h.t0 == pytest.approx(t_new)
+    sm2 = runner.ekf.smooth()
+    assert sm2.key_t[0] == pytest.approx(t_new) and sm2.key_t[-1] == pytest.approx(t_new + 0.98)
