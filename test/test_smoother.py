@@ -652,10 +652,10 @@ def compare_with_dead_reckoning(pipe, T, P, C, key_spacing):
     assert np.any(np.abs(np.diff(P[:, 2])) > math.pi)       # the yaw crosses ±pi
     err = sp - P
     err[:, 2] = wrap(err[:, 2])
-    # covariance: the smoother adds per key the fresh integrator's P0 (1e-8 I) and the
-    # INCREMENT_JITTER (1e-9 I), carried along the lever arm (≤ 2.5 m here): at most
-    # 13 keys · 1.1e-8 · (1 + 2.5²) ≈ 1e-6; measured 1.1e-8 (2 keys) and 3.5e-7 (13 keys),
-    # against |C| up to 1.6e-3
+    # covariance: the smoother adds per key the INCREMENT_JITTER (1e-9 I), carried along the
+    # lever arm (≤ 2.5 m here): at most 14 keys · 1e-9 · (1 + 2.5²) ≈ 1e-7; measured 1.0e-8
+    # (2 keys) and 3.2e-8 (13-14 keys), against |C| up to 1.7e-3 (before fillers started at
+    # P = 0 instead of the integrator's P0, as the EKF does between frames: 3.5e-7)
     return sm, np.abs(err).max(), np.abs(sc - C).max()
 
 
@@ -664,7 +664,7 @@ def test_smoothed_odometry_only_run_is_the_filter_s_dead_reckoning():
     pipe, T, P, C = odometry_only(np.arange(601) / 50.0, 0)
     sm, e_pose, e_cov = compare_with_dead_reckoning(pipe, T, P, C, 1.0)
     assert len(sm.key_t) == 13
-    assert e_pose < 1e-9 and e_cov < 1e-6, (e_pose, e_cov)
+    assert e_pose < 1e-9 and e_cov < 1e-7, (e_pose, e_cov)
     # irregular stamps, keys at the start and the end only
     pipe, T, P, C = odometry_only(jittered_stamps(1), 1)
     sm, e_pose, e_cov = compare_with_dead_reckoning(pipe, T, P, C, 0.0)
@@ -680,7 +680,36 @@ def test_filler_keys_inside_odometry_pieces_keep_the_filter_s_dead_reckoning():
     pipe, T, P, C = odometry_only(jittered_stamps(2), 2)
     sm, e_pose, e_cov = compare_with_dead_reckoning(pipe, T, P, C, 1.0)
     assert len(sm.key_t) > 2
-    assert e_pose < 1e-9 and e_cov < 1e-6, (e_pose, e_cov)
+    assert e_pose < 1e-9 and e_cov < 1e-7, (e_pose, e_cov)
+
+
+def test_thesis_integrator_noise_is_reproduced_with_fillers():
+    """integrator_noise 'thesis' (Q from the velocity filter's P as it was at each message,
+    integrator_P0 0.001 once per frame interval): the smoothed dead reckoning keeps the EKF's
+    covariance with 1 s filler keys (each filler restarting at P0 gave 20x the yaw variance
+    over 20 s before the fix), and an odometry gap longer than max_dt changes nothing."""
+    rng = np.random.RandomState(3)
+    stamps = jittered_stamps(4, 1001)
+    stamps[500:] += 0.5                        # a gap longer than max_dt (0.1 s)
+    pipe = EkfSlamPipeline({'integrator_noise': 'thesis', 'integrator_P0': 0.001},
+                           history=True)
+    P, C = [], []
+    for k, t in enumerate(stamps):
+        pipe.on_odom(float(t), [0.2 + 0.05 * rng.randn(), 0.0, 0.6 * math.sin(0.05 * k)],
+                     [0.0, 0.0, 0.0])
+        p, c = pipe.pose()
+        P.append(p)
+        C.append(c)
+    P, C = np.array(P), np.array(C)
+    sm = pipe.smooth(key_spacing=1.0)
+    assert len(sm.key_t) > 15
+    sp, sc = sm.poses_at(stamps)
+    err = sp - P
+    err[:, 2] = wrap(err[:, 2])
+    assert np.abs(err).max() < 1e-9
+    # measured 1.2e-7 (7e-6 of the largest entry: linearisation points, INCREMENT_JITTER);
+    # each filler restarting at P0 = 0.001 was off by ~1e-3 per filler
+    np.testing.assert_allclose(sc, C, rtol=0, atol=2e-5 * np.abs(C).max())
 
 
 # ---------------------------------------------- 5b, 5c. seeded runs of a bundled world
@@ -827,3 +856,22 @@ def test_smoothing_on_a_prior_map_and_after_a_reset(runs):
     assert len(h) == 49 < n_before and h.t0 == pytest.approx(t_new)
     sm2 = runner.ekf.smooth()
     assert sm2.key_t[0] == pytest.approx(t_new) and sm2.key_t[-1] == pytest.approx(t_new + 0.98)
+
+
+def test_a_frame_before_the_first_odometry_is_smoothed_at_the_first_key():
+    """The EKF applies a frame stamped up to max_marker_age before its first odometry at the
+    initial pose; the smoother keeps its sightings (at the first key) instead of losing them."""
+    pipe = EkfSlamPipeline({'min_sightings': 1}, history=True)
+    assert pipe.on_odom(10.0, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]) == 'first'
+    cov = np.eye(2) * 1e-4
+    assert pipe.on_markers(9.9, [(7, [1.0, 0.0], cov)]) == 'ok'
+    t = 10.0
+    for k in range(40):
+        t += 0.02
+        pipe.on_odom(t, [0.1, 0.0, 0.0], None)
+        if k % 10 == 9:
+            assert pipe.on_markers(t, [(7, [1.0 - 0.1 * (t - 10.0), 0.0], cov)]) == 'ok'
+    assert len(pipe.history.frames) == 5 and pipe.history.frames[0][0] == 9.9
+    sm = pipe.smooth()
+    assert sm.stats['sightings'] == 5 and sm.observations == {7: 5}
+    assert sm.key_t[0] == 10.0

@@ -23,14 +23,18 @@ ROS Parameters (defaults in ``config/ekf.yaml``)
 ~smoother : bool, False
     Record the run (``EkfSlamPipeline(history=True)``) so that it can be smoothed: the whole
     trajectory and map re-estimated from all the data (:mod:`smoother`; on the MRCLAM data it
-    halves the EKF's trajectory error). Memory grows with the run (~100 bytes per odometry
-    message and per sighting: ~25 MB an hour at 50 Hz); the EKF's own outputs do not change.
+    halves the EKF's trajectory error). Memory grows with the run (measured: ~270 bytes per
+    odometry message, ~600 per marker frame + ~300 per sighting: ~110 MB an hour at 50 Hz
+    odometry and 15 Hz frames of two markers); the EKF's own outputs do not change.
 ~smoother_period : float, 0.0
     With ``~smoother``: seconds between two automatic smoothings (in a background thread;
-    0 = only on request, see the ``~smooth`` service). A smoothing of a 15-minute run takes
-    ~5 s of one core.
+    0 = only on request, see the ``~smooth`` service). Each smoothing solves the whole run
+    again: measured ~0.5 s of one core per minute of a 15 Hz TurtleBot run (150 s: 1.3 s),
+    ~6 s for a 15-minute MRCLAM run; its memory peak grows with keys × landmarks
+    (~0.4 GB for an hour at 15 Hz with 30 landmarks).
 ~smoother_key_spacing : float, 1.0
-    Seconds, the longest interval between two key poses of the smoother.
+    Seconds, the longest interval between two key poses of the smoother (keys sit on
+    odometry stamps: a single odometry interval longer than this is not split).
 ~filter_file : str, ''
     A Python file defining ``TurtlebotVelocityEkf``, ``VelocityIntegrator`` and/or
     ``TurtlebotEkfSlam`` (a student's practice); the classes found replace the package's.
@@ -60,7 +64,7 @@ Publishers
     Ids, estimates and covariances of the landmarks, for tools.
 ~path_smoothed (nav_msgs/Path, latched), ~map_smoothed (LandmarkArray, latched)
     With ``~smoother``: after each smoothing, the smoothed key poses (every marker frame and
-    at least every ``~smoother_key_spacing`` s) and the smoothed map.
+    fillers every ``~smoother_key_spacing`` s) and the smoothed map; emptied on a reset.
 
 Services
 --------
@@ -283,8 +287,10 @@ class EkfSlamNode(object):
         self.pub_map = rospy.Publisher('~map', LandmarkArray, queue_size=1, latch=True)
         self.tf_broadcaster = tf2_ros.TransformBroadcaster() if self.cfg['publish_tf'] else None
         if self.cfg['map_file']:
+            # reset=True: a bag played in a loop moves /clock backwards; without it the
+            # timer thread dies with ROSTimeMovedBackwardsException
             self.map_timer = rospy.Timer(rospy.Duration(float(self.cfg['map_save_period'])),
-                                         lambda _: self.save_map())
+                                         lambda _: self._guarded(self.save_map), reset=True)
             rospy.on_shutdown(self.save_map)
         self.pub_path_smoothed = rospy.Publisher('~path_smoothed', Path, queue_size=1,
                                                  latch=True)
@@ -293,7 +299,7 @@ class EkfSlamNode(object):
         self.srv_smooth = rospy.Service('~smooth', Trigger, lambda _: self.smooth())
         if self.cfg['smoother'] and float(self.cfg['smoother_period']) > 0.0:
             self.smooth_timer = rospy.Timer(rospy.Duration(float(self.cfg['smoother_period'])),
-                                            lambda _: self.smooth())
+                                            lambda _: self._guarded(self.smooth), reset=True)
         self.diagnostics = Diagnostics('turtlebotEKF', self._counters, self.drops)
         self.sub_odom = rospy.Subscriber('odom', Odometry, self.on_odom, queue_size=100)
         self.sub_markers = rospy.Subscriber('correctedPosition', PointArray, self.on_markers,
@@ -319,6 +325,8 @@ class EkfSlamNode(object):
                 self._publish_pose(msg.header.stamp + self.delay)
             if status == 'reset':
                 self._publish_map(msg.header.stamp)   # the latched map would keep the old one
+                if self.cfg['smoother']:
+                    self._clear_smoothed(msg.header.stamp)
 
     def on_markers(self, msg):
         if not msg.points:
@@ -452,9 +460,9 @@ class EkfSlamNode(object):
             try:
                 run = self.filter.smooth(float(self.cfg['smoother_key_spacing']),
                                          snapshot=snapshot)
-            except (ValueError, RuntimeError, np.linalg.LinAlgError) as err:
-                self.drops.count('smoothing_failed', 'smoothing failed: %s' % err)
-                return TriggerResponse(False, 'smoothing failed: %s' % err)
+            except Exception as err:   # noqa: BLE001 -- a failed smoothing must not kill the node
+                self.drops.count('smoothing_failed', 'smoothing failed: %r' % (err,))
+                return TriggerResponse(False, 'smoothing failed: %r' % (err,))
             self._publish_smoothed(run)
             st = run.stats
             text = ('smoothed %.1f s: %d keys, %d landmarks, %d sightings (%d outside the gate) '
@@ -464,6 +472,25 @@ class EkfSlamNode(object):
             return TriggerResponse(True, text)
         finally:
             self.smoothing.release()
+
+    def _guarded(self, fn):
+        """Run a timer's job; an exception is logged and counted, never the end of the
+        timer's thread (rospy.Timer does not catch)."""
+        try:
+            fn()
+        except Exception as err:   # noqa: BLE001 -- anything: the timer must go on
+            self.drops.count('timer_error', '%s failed: %r' % (getattr(fn, '__name__', fn), err))
+            rospy.logerr('turtlebotEKF: %s failed: %r', getattr(fn, '__name__', fn), err)
+
+    def _clear_smoothed(self, stamp):
+        """After a reset the latched smoothed path and map belong to the old run."""
+        path = Path()
+        path.header.stamp = stamp
+        path.header.frame_id = self.cfg['map_frame']
+        self.pub_path_smoothed.publish(path)
+        arr = LandmarkArray()
+        arr.header = path.header
+        self.pub_map_smoothed.publish(arr)
 
     def _publish_smoothed(self, run):
         frame = self.cfg['map_frame']

@@ -179,8 +179,8 @@ class EkfSlamPipeline(object):
     history : bool
         Record what the filter consumes (:attr:`history`, a :class:`smoother.RunHistory`,
         restarted by every reset) so that :meth:`smooth` can re-estimate the whole
-        trajectory from all the data. Memory grows with the run (~100 bytes per odometry
-        message and per sighting).
+        trajectory from all the data. Memory grows with the run (~270 bytes per odometry
+        message, ~600 per marker frame + ~300 per sighting).
     """
 
     def __init__(self, params=None, filter_classes=None, history=False):
@@ -220,7 +220,7 @@ class EkfSlamPipeline(object):
         self.velocity = C['TurtlebotVelocityEkf'](np.zeros(3), np.eye(3) * float(p['velocity_P0']))
         self.integrator = self._new_integrator()   # increments since the last SLAM step
         self.committed = self._new_integrator()    # ... of the pieces no frame can need
-        self.segments = []                         # (start, end, velocity) pieces since
+        self.segments = []                         # (start, end, velocity, extra) since
         x0 = np.asarray(p['initial_pose'], dtype=float)
         P0 = np.diag(np.asarray(p['initial_pose_sigma'], dtype=float) ** 2)
         prior = self.prior_map or OrderedDict()
@@ -328,23 +328,23 @@ class EkfSlamPipeline(object):
     def _integrate(self, stamp):
         """Integrate the filtered velocity from ``t_integrated`` to ``stamp``.
 
-        The piece is also kept in :attr:`segments` (start, end, velocity) so that a marker
+        The piece is also kept in :attr:`segments` (start, end, velocity, extra: see
+        :meth:`_piece_extra`, what the piece's noise depends on, as it was) so that a marker
         frame stamped inside it can later be applied at its own stamp (see
         :meth:`_predict_slam_to`). Pieces older than ``max_marker_age`` behind the newest
         odometry can no longer be needed and are folded into :attr:`committed`.
         """
         if self.t_integrated is None or stamp <= self.t_integrated:
             return
-        seg = (self.t_integrated, stamp, self.velocity.get_x())
-        self._integrate_piece(self.integrator, seg[0], seg[1], seg[2])
+        seg = (self.t_integrated, stamp, self.velocity.get_x(), self._piece_extra())
+        self._integrate_piece(self.integrator, *seg)
         self.segments.append(seg)
         if self.history is not None:
-            self.history.add_piece(seg[0], seg[1], seg[2], self._piece_extra())
+            self.history.add_piece(*seg)
         self.t_integrated = stamp
         horizon = stamp - float(self.params['max_marker_age'])
         while self.segments and self.segments[0][1] < horizon:
-            a, b, v = self.segments.pop(0)
-            self._integrate_piece(self.committed, a, b, v)
+            self._integrate_piece(self.committed, *self.segments.pop(0))
 
     def _piece_extra(self):
         """What :meth:`_integrate_piece` reads from the filter's state besides the piece
@@ -418,7 +418,8 @@ class EkfSlamPipeline(object):
         self._predict_slam_to(stamp)
         self._apply(stamp, markers)
         if self.history is not None:
-            self.history.add_frame(stamp, self._sightings, self.slam.get_x()[:3])
+            self.history.add_frame(stamp, self._sightings, self.slam.get_x()[:3],
+                                   self._inflation)
         return 'ok'
 
     def _predict_slam_to(self, stamp):
@@ -431,12 +432,12 @@ class EkfSlamPipeline(object):
         upto = copy.deepcopy(self.committed)
         rest = self._new_integrator()
         kept = []
-        for a, b, v in self.segments:
+        for a, b, v, extra in self.segments:
             if a < stamp:
-                self._integrate_piece(upto, a, min(b, stamp), v)
+                self._integrate_piece(upto, a, min(b, stamp), v, extra)
             if b > stamp:
-                self._integrate_piece(rest, max(a, stamp), b, v)
-                kept.append((max(a, stamp), b, v))
+                self._integrate_piece(rest, max(a, stamp), b, v, extra)
+                kept.append((max(a, stamp), b, v, extra))
         self.slam.prediction(0.0, upto.get_x(), upto.get_P())
         self.integrator = rest
         self.committed = self._new_integrator()
@@ -486,6 +487,7 @@ class EkfSlamPipeline(object):
             else:
                 fresh.append((int(mid), xy, R))
         self.last_decisions = []
+        self._inflation = np.zeros((3, 3))
         if ys:
             decisions = self.slam.update_batch(ys, Rs, ss)
             decisions = self._lost_robot_retry(ys, Rs, ss, decisions)
@@ -544,6 +546,7 @@ class EkfSlamPipeline(object):
             if (math.sqrt(max(P[0, 0], P[1, 1])) * (1.0 + alpha) ** 0.5 > cap[0]
                     or math.sqrt(P[2, 2]) * (1.0 + alpha) ** 0.5 > cap[1]):
                 return decisions
+            self._inflation = self._inflation + alpha * P[:3, :3]
             P[:3, :3] += alpha * P[:3, :3]
             self.slam.P = P
             self.counters['lost_robot_inflations'] += 1

@@ -74,7 +74,8 @@ class Diagnostics(object):
         self.drops = drops
         self.last = {}
         self.pub = rospy.Publisher('/diagnostics', DiagnosticArray, queue_size=2)
-        self.timer = rospy.Timer(rospy.Duration(period), lambda _: self.publish())
+        # reset=True: survives /clock moving backwards (a bag played in a loop)
+        self.timer = rospy.Timer(rospy.Duration(period), lambda _: self.publish(), reset=True)
 
     def publish(self):
         from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue

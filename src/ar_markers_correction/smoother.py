@@ -24,6 +24,10 @@ initial pose prior and a prior map. :func:`build_problem` turns it into
   factor ``e = (⊖x_k ⊕ x_{k+1}) - Δ``, information ``P_Δ⁻¹``;
 * every sighting (accepted by the filter or not: this solver gates on its own), the EKF's
   measurement model ``e = Rot(ψ_k)ᵀ (l_j - p_k) - y``, information ``R⁻¹``;
+* where the EKF inflated the robot's covariance (``lost_robot_inflation``: it judged the
+  odometry into that frame wrong), that covariance added to the odometry factor into it;
+  a frame stamped before the first odometry (applied by the EKF at the initial pose) at the
+  first key;
 * a prior on the first pose (the EKF's ``P0``) and on each landmark of a prior map; every
   other landmark a vague 1 km prior (keeps a landmark whose sightings are all gated out
   determined; its pull is 10⁻⁶ of one sighting's).
@@ -61,6 +65,7 @@ from .filters.gating import chi2_threshold
 HUBER_K = 1.345           # Huber threshold on the whitened residual norm (95 % efficiency)
 VAGUE_LANDMARK_SIGMA = 1000.0   # m, the prior of a landmark without a prior map entry
 INCREMENT_JITTER = 1e-9   # added to each increment covariance (a zero-length interval)
+COVARIANCE_JITTER = 1e-12  # floor of the prior and sighting variances before inverting them
 
 
 class RunHistory(object):
@@ -93,12 +98,16 @@ class RunHistory(object):
         self.pieces.append((float(start), float(end), np.asarray(twist, dtype=float).copy(),
                             extra))
 
-    def add_frame(self, stamp, sightings, filtered_pose):
-        """One applied marker frame: its sightings ``(id, y, R)`` and the pose after it."""
+    def add_frame(self, stamp, sightings, filtered_pose, inflation=None):
+        """One applied marker frame: its sightings ``(id, y, R)``, the pose after it and the
+        covariance the EKF added to its robot block there (``lost_robot_inflation``, (3, 3)
+        in the map frame; None = none)."""
+        infl = None if inflation is None or not np.any(inflation) else \
+            np.asarray(inflation, dtype=float).reshape(3, 3).copy()
         self.frames.append((float(stamp), [(int(i), np.asarray(y, dtype=float).reshape(2),
                                             np.asarray(R, dtype=float).reshape(2, 2))
                                            for i, y, R in sightings],
-                            np.asarray(filtered_pose, dtype=float).reshape(3).copy()))
+                            np.asarray(filtered_pose, dtype=float).reshape(3).copy(), infl))
 
     def snapshot(self):
         """A copy that later :meth:`add_piece` / :meth:`add_frame` calls do not change."""
@@ -191,7 +200,10 @@ def build_problem(history, new_integrator, integrate_piece, landmarks=None,
     if not history.pieces:
         raise ValueError('the run history is empty: nothing to smooth')
     pb = Problem()
-    frames = [f for f in history.frames if history.t0 <= f[0] <= history.t_end]
+    # a frame stamped before the first odometry was applied at the initial pose: at t0
+    frames = [(max(f[0], history.t0),) + tuple(f[1:]) for f in history.frames
+              if f[0] <= history.t_end]
+    frame_keys = set(f[0] for f in frames) | {history.t0}
     keys = key_times(history.t0, history.t_end, [f[0] for f in frames], key_spacing,
                      [p[1] for p in history.pieces])
     K = len(keys)
@@ -200,7 +212,9 @@ def build_problem(history, new_integrator, integrate_piece, landmarks=None,
     s_t, s_k, s_x = [], [], []
     k = 0
     integ = new_integrator()
-    samples_t, samples_k, samples_d, samples_c = [history.t0], [0], [np.zeros(3)], [np.zeros((3, 3))]
+    # samples: the EKF's pose times (every piece end, and t0), each as key ⊕ integrated since
+    samples_t, samples_k = [history.t0], [0]
+    samples_d, samples_c = [np.array(integ.get_x(), dtype=float)], [np.array(integ.get_P(), dtype=float)]
     for a, b, v, extra in history.pieces:
         start = a
         while k < K - 1 and keys[k + 1] <= b:
@@ -212,6 +226,9 @@ def build_problem(history, new_integrator, integrate_piece, landmarks=None,
             start = end
             k += 1
             integ = new_integrator()
+            if end not in frame_keys and hasattr(integ, 'P'):
+                # the EKF restarts its integrator (P0) at frames only: a filler adds nothing
+                integ.P = np.zeros_like(np.asarray(integ.P, dtype=float))
         if b > start:
             integrate_piece(integ, start, b, v, extra)
         samples_t.append(b)
@@ -220,15 +237,8 @@ def build_problem(history, new_integrator, integrate_piece, landmarks=None,
         samples_c.append(np.array(integ.get_P(), dtype=float))
     if k != K - 1:
         raise RuntimeError('keys beyond the recorded odometry (%d of %d)' % (k, K - 1))
-    # a sample exactly at a key belongs to the key (increment 0)
-    for i, t in enumerate(samples_t):
-        j = int(np.searchsorted(keys, t, side='right')) - 1
-        if j != samples_k[i] and keys[j] == t:
-            samples_k[i], samples_d[i], samples_c[i] = j, np.zeros(3), np.zeros((3, 3))
     pb.key_t = keys
     pb.inc = inc
-    cov = 0.5 * (inc_cov + np.transpose(inc_cov, (0, 2, 1))) + np.eye(3) * INCREMENT_JITTER
-    pb.inc_info = np.linalg.inv(cov)
     pb.samples = (np.array(samples_t), np.array(samples_k, dtype=int), np.array(samples_d),
                   np.array(samples_c))
 
@@ -240,7 +250,18 @@ def build_problem(history, new_integrator, integrate_piece, landmarks=None,
         init[i] = filtered.get(keys[i], _compose(init[i - 1], inc[i - 1]))
     pb.init_pose = init
     pb.prior_pose = history.pose0.copy()
-    pb.prior_info = np.linalg.inv(0.5 * (history.cov0 + history.cov0.T))
+    pb.prior_info = _information(history.cov0)
+    # the EKF's lost-robot inflations: extra noise on the pose at that frame, i.e. on the
+    # odometry factor into it (moved into the factor's frame, the previous key's)
+    key_pos = dict((t, i) for i, t in enumerate(keys))
+    for f in frames:
+        k = key_pos[f[0]]
+        if f[3] is not None and k > 0:
+            c, sn = math.cos(init[k - 1][2]), math.sin(init[k - 1][2])
+            T = np.array([[c, sn, 0.0], [-sn, c, 0.0], [0.0, 0.0, 1.0]])
+            inc_cov[k - 1] = inc_cov[k - 1] + T.dot(f[3]).dot(T.T)
+    cov = 0.5 * (inc_cov + np.transpose(inc_cov, (0, 2, 1))) + np.eye(3) * INCREMENT_JITTER
+    pb.inc_info = np.linalg.inv(cov)
 
     # sightings and landmarks
     key_index = dict((t, i) for i, t in enumerate(keys))
@@ -261,7 +282,7 @@ def build_problem(history, new_integrator, integrate_piece, landmarks=None,
     for mid, (m, c) in history.prior_landmarks.items():
         j = index[mid]
         pb.lm_prior[j] = m
-        pb.lm_prior_info[j] = np.linalg.inv(0.5 * (c + c.T))
+        pb.lm_prior_info[j] = _information(c)
         pb.init_lm[j] = m
         have.add(mid)
     for mid, val in landmarks.items():
@@ -280,8 +301,18 @@ def build_problem(history, new_integrator, integrate_piece, landmarks=None,
     pb.s_lm = np.array([index[s[1]] for s in used], dtype=int)
     pb.s_y = np.array([s[2] for s in used]).reshape(-1, 2)
     pb.s_R = np.array([0.5 * (s[3] + s[3].T) for s in used]).reshape(-1, 2, 2)
-    pb.s_info = np.linalg.inv(pb.s_R) if len(used) else np.zeros((0, 2, 2))
+    pb.s_info = np.array([_information(R) for R in pb.s_R]).reshape(-1, 2, 2)
     return pb
+
+
+def _information(cov):
+    """Inverse of a covariance, symmetrised, its variances floored at
+    :data:`COVARIANCE_JITTER` (a zero σ, which the EKF accepts, is then a very strong prior,
+    not a singular one; any usual covariance is inverted as it is)."""
+    cov = np.asarray(cov, dtype=float)
+    cov = 0.5 * (cov + cov.T)
+    d = np.diag(cov)
+    return np.linalg.inv(cov + np.diag(np.maximum(COVARIANCE_JITTER - d, 0.0)))
 
 
 def _compose(a, b):
@@ -532,7 +563,8 @@ def solve(pb, gate_probability=0.99, huber_k=HUBER_K, max_iterations=100, tol=1e
     -------
     dict
         ``key_pose`` (K, 3), ``key_cov`` (K, 3, 3) marginals, ``lm`` (M, 2), ``lm_cov``
-        (M, 2, 2), ``kept`` (n,) sightings inside the gate, ``d2`` (n,) their squared
+        (M, 2, 2), ``kept`` (n,) the sightings the solution used (those inside the gate, but
+        when ``stats['gate_converged']`` is False: the rounds ran out), ``d2`` (n,) their squared
         Mahalanobis residuals, ``stats`` (rounds, iterations, dropped, cost).
     """
     gate = chi2_threshold(float(gate_probability), 2)
@@ -540,6 +572,7 @@ def solve(pb, gate_probability=0.99, huber_k=HUBER_K, max_iterations=100, tol=1e
     n = len(pb.s_key)
     kept = np.ones(n, dtype=bool)
     rounds = []
+    converged = False
     for rnd in range(int(max_rounds) + 1):
         x, lm, cost, its = _levenberg_marquardt(pb, x, lm, kept, huber_k, max_iterations, tol)
         if n:
@@ -551,7 +584,10 @@ def solve(pb, gate_probability=0.99, huber_k=HUBER_K, max_iterations=100, tol=1e
         rounds.append({'iterations': its, 'cost': cost, 'dropped': int(np.sum(~new)),
                        'changed': int(np.sum(new != kept))})
         if np.array_equal(new, kept) and rnd > 0:
+            converged = True
             break
+        if rnd == int(max_rounds):
+            break     # out of rounds: keep the set the solution was computed with
         kept = new
     # marginals at the solution (the kept set, its Huber weights)
     Ad, Au, B, D, gp, gl, cost = normal_equations(pb, x, lm, kept, huber_k)
@@ -567,7 +603,7 @@ def solve(pb, gate_probability=0.99, huber_k=HUBER_K, max_iterations=100, tol=1e
     return {'key_pose': x, 'key_cov': key_cov, 'lm': lm, 'lm_cov': lm_cov, 'kept': kept,
             'd2': d2, 'stats': {'keys': int(len(x)), 'landmarks': int(M), 'sightings': int(n),
                                 'dropped': int(np.sum(~kept)), 'rounds': rounds,
-                                'cost': float(cost)}}
+                                'gate_converged': converged, 'cost': float(cost)}}
 
 
 class SmoothedRun(object):
@@ -614,5 +650,7 @@ class SmoothedRun(object):
         """Smoothed poses (and covariances) at ``times``: the latest sample at or before each
         (the samples are the EKF's pose times, so its own stamps are hit exactly)."""
         times = np.asarray(times, dtype=float)
-        i = np.clip(np.searchsorted(self.t, times + 1e-9, side='right') - 1, 0, len(self.t) - 1)
+        # 1 µs tolerance: a stamp through a ROS Time round trip (float64 epoch seconds have
+        # a 0.24 µs spacing) still finds its own sample; samples are >= ~10 ms apart
+        i = np.clip(np.searchsorted(self.t, times + 1e-6, side='right') - 1, 0, len(self.t) - 1)
         return self.pose[i], self.cov[i]
