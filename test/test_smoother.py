@@ -875,3 +875,26 @@ def test_a_frame_before_the_first_odometry_is_smoothed_at_the_first_key():
     sm = pipe.smooth()
     assert sm.stats['sightings'] == 5 and sm.observations == {7: 5}
     assert sm.key_t[0] == 10.0
+
+
+def test_lost_robot_inflation_is_recorded_and_optional():
+    """The EKF's inflation (added to P_rr at a frame) is in the history; with
+    ``inflations=True`` it is added, rotated into the previous key's frame, to the odometry
+    factor into that frame's key, and nowhere else."""
+    h = RunHistory([0.0, 0.0, 0.0], np.eye(3) * 1e-6)
+    stamps = 1.0 + 0.05 * np.arange(21)
+    for a, b in zip(stamps[:-1], stamps[1:]):
+        h.add_piece(a, b, [0.2, 0.0, 0.3], None)
+    infl = np.array([[4e-4, 1e-4, 0.0], [1e-4, 2e-4, 0.0], [0.0, 0.0, 3e-4]])
+    h.add_frame(stamps[10], [(5, [1.0, 0.5], np.eye(2) * 1e-4)], [0.5, 0.1, 0.4])
+    h.add_frame(stamps[20], [(5, [0.6, 0.2], np.eye(2) * 1e-4)], [0.9, 0.3, 0.8], infl)
+    assert h.frames[0][3] is None and np.array_equal(h.frames[1][3], infl)
+    off = build_problem(h, ToyIntegrator, toy_integrate, key_spacing=0.0)
+    on = build_problem(h, ToyIntegrator, toy_integrate, key_spacing=0.0, inflations=True)
+    np.testing.assert_array_equal(off.key_t, [stamps[0], stamps[10], stamps[20]])
+    np.testing.assert_allclose(np.linalg.inv(on.inc_info[0]), np.linalg.inv(off.inc_info[0]),
+                               rtol=1e-12)
+    c, s = math.cos(0.4), math.sin(0.4)          # the previous key's (filtered) yaw
+    T = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+    np.testing.assert_allclose(np.linalg.inv(on.inc_info[1]) - np.linalg.inv(off.inc_info[1]),
+                               T.dot(infl).dot(T.T), rtol=1e-9, atol=1e-15)

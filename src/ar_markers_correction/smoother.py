@@ -24,9 +24,7 @@ initial pose prior and a prior map. :func:`build_problem` turns it into
   factor ``e = (⊖x_k ⊕ x_{k+1}) - Δ``, information ``P_Δ⁻¹``;
 * every sighting (accepted by the filter or not: this solver gates on its own), the EKF's
   measurement model ``e = Rot(ψ_k)ᵀ (l_j - p_k) - y``, information ``R⁻¹``;
-* where the EKF inflated the robot's covariance (``lost_robot_inflation``: it judged the
-  odometry into that frame wrong), that covariance added to the odometry factor into it;
-  a frame stamped before the first odometry (applied by the EKF at the initial pose) at the
+* a frame stamped before the first odometry (applied by the EKF at the initial pose) at the
   first key;
 * a prior on the first pose (the EKF's ``P0``) and on each landmark of a prior map; every
   other landmark a vague 1 km prior (keeps a landmark whose sightings are all gated out
@@ -38,6 +36,17 @@ its final map: no wrong minimum to fall into from there, unlike dead reckoning),
 χ² gate: drop each sighting whose Gaussian squared Mahalanobis residual exceeds the
 ``gate_probability`` quantile (2 dof), re-solve, until the dropped set is stable — the
 dataset README's recipe for the "gated batch smoother" the bench compares against.
+
+The EKF's lost-robot inflations (a decision, measured)
+-----------------------------------------------------
+Where the EKF inflated the robot's covariance (``lost_robot_inflation``: every sighting of a
+frame failed its gate), the history records what it added. ``build_problem(...,
+inflations=True)`` adds it to the odometry factor into that frame (extra process noise where
+the filter judged itself lost). It is off by default: the inflation repairs the *filter's*
+overconfidence after a long stretch without landmarks, not bad odometry, and the smoother,
+which sees the sightings after the stretch too, does not need it. Measured on MRCLAM
+(``bench/mrclam``, aligned ATE, robots with inflations): robot 3 0.066 m without, 0.073 m
+with; robot 5 0.092 m / 0.096 m; robots 2 and 4 within 1 mm.
 
 The linear algebra (numpy only)
 -------------------------------
@@ -182,7 +191,7 @@ def key_times(t0, t_end, frame_times, spacing, boundaries=None):
 
 
 def build_problem(history, new_integrator, integrate_piece, landmarks=None,
-                  key_spacing=1.0):
+                  key_spacing=1.0, inflations=False):
     """The :class:`Problem` of a :class:`RunHistory`.
 
     Parameters
@@ -196,6 +205,9 @@ def build_problem(history, new_integrator, integrate_piece, landmarks=None,
         lacks start at their first sighting).
     key_spacing : float
         s, the longest interval between two keys.
+    inflations : bool
+        Add the EKF's lost-robot inflations to the odometry factors (see the module
+        docstring: off by default, measured).
     """
     if not history.pieces:
         raise ValueError('the run history is empty: nothing to smooth')
@@ -256,7 +268,7 @@ def build_problem(history, new_integrator, integrate_piece, landmarks=None,
     key_pos = dict((t, i) for i, t in enumerate(keys))
     for f in frames:
         k = key_pos[f[0]]
-        if f[3] is not None and k > 0:
+        if inflations and f[3] is not None and k > 0:
             c, sn = math.cos(init[k - 1][2]), math.sin(init[k - 1][2])
             T = np.array([[c, sn, 0.0], [-sn, c, 0.0], [0.0, 0.0, 1.0]])
             inc_cov[k - 1] = inc_cov[k - 1] + T.dot(f[3]).dot(T.T)
