@@ -11,7 +11,10 @@ ROS Parameters (defaults in ``config/ekf.yaml``)
 ~publish_tf : bool, False
     Publish ``map → odom_frame`` (REP 105) so that ``odom_frame → base_frame`` from the
     odometry source completes the tree. Off by default: the thesis' rviz view shows the
-    ground truth and the noisy odometry in their own frames next to the estimate.
+    ground truth and the noisy odometry in their own frames next to the estimate. Meant for
+    odometry without a command delay: with ``odom_delay`` ≠ 0 (MRCLAM's commands) the
+    transform pairs the pose at ``t + odom_delay`` with the odometry pose at ``t``, so
+    ``map → base_frame`` through it is off by the motion during the delay.
 ~path_period : float, 0.2
     Seconds between two poses appended to ``~path``; ``~path_max_length`` (int, 20000) caps it.
 ~map_file : str, ''
