@@ -70,6 +70,7 @@ import numpy as np
 
 from .filters.angles import wrap_angle
 from .filters.gating import chi2_threshold
+from .transforms import se2_compose as _compose, se2_compose_jacobians
 
 HUBER_K = 1.345           # Huber threshold on the whitened residual norm (95 % efficiency)
 VAGUE_LANDMARK_SIGMA = 1000.0   # m, the prior of a landmark without a prior map entry
@@ -325,12 +326,6 @@ def _information(cov):
     cov = 0.5 * (cov + cov.T)
     d = np.diag(cov)
     return np.linalg.inv(cov + np.diag(np.maximum(COVARIANCE_JITTER - d, 0.0)))
-
-
-def _compose(a, b):
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return np.array([a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1],
-                     float(wrap_angle(a[2] + b[2]))])
 
 
 # ------------------------------------------------------------------ residuals, Jacobians
@@ -649,10 +644,7 @@ class SmoothedRun(object):
         for i in range(len(st)):
             base = self.key_pose[sk[i]]
             pose[i] = _compose(base, sd[i])
-            c, s = math.cos(base[2]), math.sin(base[2])
-            ja = np.array([[1.0, 0.0, -s * sd[i][0] - c * sd[i][1]],
-                           [0.0, 1.0, c * sd[i][0] - s * sd[i][1]], [0.0, 0.0, 1.0]])
-            jb = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+            ja, jb = se2_compose_jacobians(base, sd[i])
             cv = ja.dot(self.key_cov[sk[i]]).dot(ja.T) + jb.dot(sc[i]).dot(jb.T)
             cov[i] = 0.5 * (cv + cv.T)
         self.pose = pose
