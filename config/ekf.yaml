@@ -27,6 +27,7 @@ initial_pose: [0.0, 0.0, 0.0]            # x (m), y (m), yaw (rad) in map
 initial_pose_sigma: [0.001, 0.001, 0.001]
 relocalization_sigma: [0.3, 0.3, 0.2]    # initial pose σ when starting on a saved map
 gate_probability: 0.99                   # χ² gate, 2 dof (9.210)
+first_estimate_jacobians: false          # FEJ-EKF: H at first estimates (filters/slam.py); off = textbook
 measurement_sigma_floor: 0.02            # m; the thesis' correction leaves ~2 cm on the real camera
                                          # (SPEC); simulated worlds use config/ekf_sim.yaml's 0.005
 measurement_sigma_scale: 1.0

@@ -130,6 +130,7 @@ DEFAULTS = OrderedDict([
     ('initial_pose_from_odom', True),   # start (and restart) at the first odometry pose
     ('relocalization_sigma', [0.3, 0.3, 0.2]),  # initial pose σ when starting on a saved map
     ('gate_probability', 0.99),         # χ² gate, 2 dof
+    ('first_estimate_jacobians', False),  # FEJ-EKF (TurtlebotEkfSlam docstring); off: textbook
     ('measurement_sigma_floor', 0.02),  # m, lower bound of a marker's σx, σy (see config/)
     ('measurement_sigma_scale', 1.0),   # multiplies the corrector's σ (model mismatch margin)
     ('measurement_cov_frame', 'base'),  # 'base' | 'ray' (see measurement_covariance)
@@ -241,6 +242,8 @@ class EkfSlamPipeline(object):
                 (int(i), (m, c)) for i, (m, c, _) in prior.items()))
         if hasattr(self.slam, 'gate_probability'):
             self.slam.gate_probability = float(p['gate_probability'])
+        if hasattr(self.slam, 'first_estimate_jacobians'):
+            self.slam.first_estimate_jacobians = bool(p['first_estimate_jacobians'])
         self.ids = [int(i) for i in prior]  # landmark index -> marker id
         self.index = dict((mid, s) for s, mid in enumerate(self.ids))  # id -> landmark index
         self.observations = [int(n) for _, _, n in prior.values()]  # index -> accepted updates

@@ -141,6 +141,20 @@ class TurtlebotEkfSlam(ExtendedKalmanFilter):
     gate_probability : float or None
         Probability of the chi-square gate on the 2-dof landmark innovation
         (default 0.99, ``M^2 = 9.210``); None accepts everything.
+
+    Attributes
+    ----------
+    first_estimate_jacobians : bool
+        False (default): the textbook EKF, every Jacobian at the current estimate. True:
+        the First-Estimates Jacobian EKF (Huang, Mourikis, Roumeliotis, "Analysis and
+        improvement of the consistency of extended Kalman filter based SLAM", ICRA 2008):
+        ``H`` at the robot's *predicted* pose of the step and each landmark's *first*
+        estimate, and the prediction's ``A_r`` with the displacement between consecutive
+        predicted poses instead of the updated one. The linearised system then has the
+        unobservable directions of the true one (global translation and heading), so the
+        filter does not gain spurious information along them: the textbook EKF-SLAM's
+        overconfidence in the heading. The residuals still use the current estimate. Only
+        the structured steps (``prediction``, ``update``, ``update_batch``) honour it.
     """
 
     def __init__(self, x, P, gate_probability=DEFAULT_GATE_PROBABILITY):
@@ -153,6 +167,11 @@ class TurtlebotEkfSlam(ExtendedKalmanFilter):
         mask[2] = True
         ExtendedKalmanFilter.__init__(self, x, P, normalize_angle=mask,
                                       gate_probability=gate_probability)
+        self.first_estimate_jacobians = False
+        self._robot_prior = self.x[:ROBOT_DIM].copy()     # the last predicted robot pose
+        self._first = dict((ROBOT_DIM + LANDMARK_DIM * s, self.x[ROBOT_DIM + LANDMARK_DIM * s:
+                                                              ROBOT_DIM + LANDMARK_DIM * (s + 1)]
+                            .copy()) for s in range((n - ROBOT_DIM) // LANDMARK_DIM))
 
     # ------------------------------------------------------------------ access
     @property
@@ -343,6 +362,7 @@ class TurtlebotEkfSlam(ExtendedKalmanFilter):
         P_plus[n:, :n] = P_LR
         P_plus[:n, n:] = P_LR.T
         P_plus[n:, n:] = P_LL
+        self._first[n] = g.copy()
         self.x = np.concatenate([self.x, g])
         self.P = P_plus
         self.normalize_angle = np.concatenate(
@@ -385,6 +405,10 @@ class TurtlebotEkfSlam(ExtendedKalmanFilter):
         with _quiet():
             A_r, W_r = self._robot_jacobians(u)
             pose = self._robot_motion(u)
+            if self.first_estimate_jacobians:
+                # the displacement between the predicted poses of consecutive steps
+                A_r[0, 2] = -(pose[1] - self._robot_prior[1])
+                A_r[1, 2] = pose[0] - self._robot_prior[0]
             pose[2] = wrap_angle(pose[2])
             P_rr = _symmetrize(A_r.dot(P[:r, :r]).dot(A_r.T) + W_r.dot(Q).dot(W_r.T))
             P_rm = A_r.dot(P[:r, r:])
@@ -392,6 +416,7 @@ class TurtlebotEkfSlam(ExtendedKalmanFilter):
             self.counts['prediction_non_finite'] += 1
             return False
         self.x[:r] = pose
+        self._robot_prior = pose.copy()
         P[:r, :r] = P_rr
         P[:r, r:] = P_rm
         P[r:, :r] = P_rm.T
@@ -476,7 +501,13 @@ class TurtlebotEkfSlam(ExtendedKalmanFilter):
         Returns the decision and, when accepted, the new ``(x, diag, G, H)``
         (else None).
         """
-        H_c, cols = self._H_compact(x, j)
+        if self.first_estimate_jacobians and j in self._first:
+            x_lin = x.copy()
+            x_lin[:ROBOT_DIM] = self._robot_prior
+            x_lin[j:j + LANDMARK_DIM] = self._first[j]
+            H_c, cols = self._H_compact(x_lin, j)
+        else:
+            H_c, cols = self._H_compact(x, j)
         P_cols = P0[:, cols]
         if G.shape[1]:
             P_cols += G.dot(H[cols].T)
