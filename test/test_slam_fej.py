@@ -130,12 +130,10 @@ def test_fej_keeps_the_unobservable_directions_unobservable():
             rows.append(H.dot(Phi))
             y = np.array([1.5, 0.3]) + 0.05 * rng.randn(2)
             f.update(y, np.diag([1e-3, 2e-3]), 0)
-            if not fej:
-                H = H_at(f.x[:3], f.x[3:5])   # the textbook H of the next step uses these
             prior = pred
         return np.vstack(rows), f
     # the unobservable directions at the initial linearisation point
-    x0, l0 = np.array([0.5, -0.2, 0.3]), None
+    x0 = np.array([0.5, -0.2, 0.3])
     M_fej, f = observability(True)
     l0 = f._first[3]
     N = np.zeros((5, 3))

@@ -222,7 +222,6 @@ def build_problem(history, new_integrator, integrate_piece, landmarks=None,
     K = len(keys)
     inc = np.zeros((K - 1, 3))
     inc_cov = np.zeros((K - 1, 3, 3))
-    s_t, s_k, s_x = [], [], []
     k = 0
     integ = new_integrator()
     # samples: the EKF's pose times (every piece end, and t0), each as key ⊕ integrated since
