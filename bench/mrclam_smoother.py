@@ -199,13 +199,19 @@ def solve(conv, cfg, readme=False, readme_motion=None):
     lm_params.setMaxIterations(100)
     lm_params.setRelativeErrorTol(1e-7)
     gauss = [meas_factor(key_of[s[0]], s, robust=False) for s in sights]
-    for rnd in range(MAX_GATE_ROUNDS + 1):
+
+    def graph_of(kept):
+        """The prior, every odometry factor and the kept sightings (Huber)."""
         graph = gtsam.NonlinearFactorGraph()
         graph.add(prior)
         for f in betweens:
             graph.add(f)
         for i in np.flatnonzero(kept):
             graph.add(meas_factor(key_of[sights[i][0]], sights[i]))
+        return graph
+
+    for rnd in range(MAX_GATE_ROUNDS + 1):
+        graph = graph_of(kept)
         est = gtsam.LevenbergMarquardtOptimizer(graph, est, lm_params).optimize()
         d2 = np.array([2.0 * f.error(est) for f in gauss])
         new = d2 <= GATE
@@ -218,12 +224,7 @@ def solve(conv, cfg, readme=False, readme_motion=None):
 
     # outputs: dense trajectory and marginals
     t3 = time.time()
-    final = gtsam.NonlinearFactorGraph()
-    final.add(prior)
-    for f in betweens:
-        final.add(f)
-    for i in np.flatnonzero(kept):
-        final.add(meas_factor(key_of[sights[i][0]], sights[i]))
+    final = graph_of(kept)
     key_pose = np.array([[p.x(), p.y(), p.theta()] for p in
                          (est.atPose2(X(k)) for k in range(len(keys)))])
     key_cov = np.zeros((len(keys), 3, 3))

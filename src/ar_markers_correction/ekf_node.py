@@ -203,35 +203,34 @@ def pose_msg(stamp, frame, child_frame, pose, cov, vel, vcov):
     return msg
 
 
-def landmark_array_msg(stamp, frame, pipeline):
-    """ar_markers_correction/LandmarkArray of the map of an :class:`EkfSlamPipeline`."""
+def _landmark_array(stamp, frame, entries):
+    """LandmarkArray of ``(id, mean (2,), cov (2, 2), observations)`` entries."""
     arr = LandmarkArray()
     arr.header.stamp = stamp
     arr.header.frame_id = frame
-    for s, (mid, (mean, cov)) in enumerate(pipeline.landmarks().items()):
+    for mid, mean, cov, n in entries:
         l = Landmark()
-        l.id = mid
+        l.id = int(mid)
         l.position.x, l.position.y = float(mean[0]), float(mean[1])
-        l.covariance = [float(v) for v in cov.reshape(-1)]
-        l.observations = int(pipeline.observations[s])
+        l.covariance = [float(v) for v in np.asarray(cov).reshape(-1)]
+        l.observations = int(n)
         arr.landmarks.append(l)
     return arr
+
+
+def landmark_array_msg(stamp, frame, pipeline):
+    """ar_markers_correction/LandmarkArray of the map of an :class:`EkfSlamPipeline`."""
+    return _landmark_array(stamp, frame, (
+        (mid, mean, cov, pipeline.observations[s])
+        for s, (mid, (mean, cov)) in enumerate(pipeline.landmarks().items())))
 
 
 def smoothed_map_msg(stamp, frame, run):
     """LandmarkArray of a :class:`smoother.SmoothedRun`'s map (``observations``: the
     sightings inside the smoother's gate)."""
-    arr = LandmarkArray()
-    arr.header.stamp = stamp
-    arr.header.frame_id = frame
-    for mid, (mean, cov) in run.landmarks.items():
-        l = Landmark()
-        l.id = int(mid)
-        l.position.x, l.position.y = float(mean[0]), float(mean[1])
-        l.covariance = [float(v) for v in np.asarray(cov).reshape(-1)]
-        l.observations = int(run.observations.get(int(mid), 0))
-        arr.landmarks.append(l)
-    return arr
+    return _landmark_array(stamp, frame, (
+        (mid, mean, cov, run.observations.get(int(mid), 0))
+        for mid, (mean, cov) in run.landmarks.items()))
 
 
 def markers_from_points(msg, base_frame):
@@ -491,9 +490,7 @@ class EkfSlamNode(object):
         path.header.stamp = stamp
         path.header.frame_id = self.cfg['map_frame']
         self.pub_path_smoothed.publish(path)
-        arr = LandmarkArray()
-        arr.header = path.header
-        self.pub_map_smoothed.publish(arr)
+        self.pub_map_smoothed.publish(_landmark_array(stamp, self.cfg['map_frame'], ()))
 
     def _publish_smoothed(self, run):
         frame = self.cfg['map_frame']
