@@ -46,9 +46,9 @@ sys.path.insert(0, os.path.join(os.path.dirname(HERE), 'src'))
 import gtsam  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ar_markers_correction import mrclam  # noqa: E402
+from ar_markers_correction.datasets import mrclam  # noqa: E402
 from ar_markers_correction.filters.angles import wrap_angle  # noqa: E402
-from ar_markers_correction.pipeline_runner import PipelineRunner  # noqa: E402
+from ar_markers_correction.core.pipeline_runner import PipelineRunner  # noqa: E402
 
 KEY_SPACING = 1.0          # s, longest interval between key poses
 MIN_KEY_GAP = 0.01         # s, a frame this close after a key shares its pose (1 mm at 0.1 m/s)

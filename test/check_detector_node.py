@@ -28,10 +28,10 @@ from rosgraph_msgs.msg import Log
 from sensor_msgs.msg import Image
 from visualization_msgs.msg import MarkerArray
 
-from ar_markers_correction import simulator as sim
-from ar_markers_correction.image_conversion import numpy_to_image
-from ar_markers_correction.render import MarkerRenderer, PinholeCamera
-from ar_markers_correction.sim_node import camera_info_msg
+from ar_markers_correction.sim import simulator as sim
+from ar_markers_correction.nodes.image_conversion import numpy_to_image
+from ar_markers_correction.vision.render import MarkerRenderer, PinholeCamera
+from ar_markers_correction.nodes.sim_node import camera_info_msg
 from rostest_helpers import wait_for_publisher_connections, wait_for_subscriber_on_node, wait_until
 
 NODE = '/ar_detector'

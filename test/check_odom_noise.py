@@ -28,7 +28,7 @@ import rospy
 import rostest
 from nav_msgs.msg import Odometry
 
-from ar_markers_correction.odom_noise import OdomNoiseInjector
+from ar_markers_correction.core.odom_noise import OdomNoiseInjector
 from rostest_helpers import wait_for_publisher_connections, wait_for_subscriber_on_node
 
 NODE = '/odomNoise'

@@ -34,9 +34,9 @@ from geometry_msgs.msg import PoseStamped, TransformStamped
 from nav_msgs.msg import Odometry, Path
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ar_markers_correction.ekf_node import LANDMARK_COLOR, landmark_markers
+from ar_markers_correction.nodes.ekf_node import LANDMARK_COLOR, landmark_markers
 from ar_markers_correction.msg import BetterPoints, PointArray
-from ar_markers_correction.transforms import yaw_to_quaternion
+from ar_markers_correction.core.transforms import yaw_to_quaternion
 
 PKG = 'ar_markers_correction'
 # the thesis' real arena at CIRS (SPEC.md): ArUco id -> (x, y) in metres

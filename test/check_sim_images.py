@@ -27,10 +27,10 @@ import rostest
 from nav_msgs.msg import Odometry
 from visualization_msgs.msg import MarkerArray
 
-from ar_markers_correction import simulator
+from ar_markers_correction.sim import simulator
 from ar_markers_correction.msg import LandmarkArray, PointArray
-from ar_markers_correction.sim_bag import T0
-from ar_markers_correction.transforms import quaternion_to_yaw
+from ar_markers_correction.tools.sim_bag import T0
+from ar_markers_correction.core.transforms import quaternion_to_yaw
 
 
 def wrap(a):

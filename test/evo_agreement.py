@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Check ar_markers_correction.metrics against evo (https://github.com/MichaelGrupp/evo).
+"""Check ar_markers_correction.evaluation.metrics against evo (https://github.com/MichaelGrupp/evo).
 
     evo_agreement.py --evo-bin build_ws/venv-evo/bin [--work DIR] [--junit FILE] [--seed N]
 
@@ -41,7 +41,7 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(os.path.dirname(HERE), 'src'))
 
-from ar_markers_correction import metrics  # noqa: E402
+from ar_markers_correction.evaluation import metrics  # noqa: E402
 from ar_markers_correction.filters.angles import wrap_angle  # noqa: E402
 
 RTOL = 1e-6

@@ -1,6 +1,6 @@
-"""Unit tests of ar_markers_correction.aruco_detection (no roscore), on rendered images.
+"""Unit tests of ar_markers_correction.vision.aruco_detection (no roscore), on rendered images.
 
-Markers are rendered with ar_markers_correction.render (the thesis' 0.15 m tags, 900 px marker
+Markers are rendered with ar_markers_correction.vision.render (the thesis' 0.15 m tags, 900 px marker
 + 50 px white margin, on a grey background) in front of the robot at pose (0, 0, 0) with the
 worlds' camera mount, and detected again. Accuracy is the error of the detected marker centre
 (tvec, optical frame) against the true one, as a percentage of the true range:
@@ -24,10 +24,10 @@ cv2 = pytest.importorskip('cv2')
 if not hasattr(cv2, 'aruco'):
     pytest.skip('this OpenCV has no aruco module', allow_module_level=True)
 
-from ar_markers_correction import aruco_detection as ad  # noqa: E402
-from ar_markers_correction import simulator as sim  # noqa: E402
-from ar_markers_correction.render import MarkerRenderer, PinholeCamera  # noqa: E402
-from ar_markers_correction.transforms import quaternion_to_matrix  # noqa: E402
+from ar_markers_correction.vision import aruco_detection as ad  # noqa: E402
+from ar_markers_correction.sim import simulator as sim  # noqa: E402
+from ar_markers_correction.vision.render import MarkerRenderer, PinholeCamera  # noqa: E402
+from ar_markers_correction.core.transforms import quaternion_to_matrix  # noqa: E402
 
 MOUNT = sim.CameraModel()
 POSE = np.zeros(3)

@@ -17,7 +17,7 @@ from types import SimpleNamespace as NS
 
 import pytest
 
-from ar_markers_correction.detection_msgs import NAMESPACE, markers_from_aruco_ros
+from ar_markers_correction.nodes.detection_msgs import NAMESPACE, markers_from_aruco_ros
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 COPY = os.path.join(HERE, 'aruco_msgs_copy', 'msg')

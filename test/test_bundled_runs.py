@@ -19,10 +19,11 @@ import os
 import numpy as np
 import pytest
 
-from ar_markers_correction import bundled, simulator
+from ar_markers_correction.datasets import bundled
+from ar_markers_correction.sim import simulator
 from ar_markers_correction.filters.angles import wrap_angle
-from ar_markers_correction.metrics import nees_band
-from ar_markers_correction.pipeline_runner import run_simulation
+from ar_markers_correction.evaluation.metrics import nees_band
+from ar_markers_correction.core.pipeline_runner import run_simulation
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 N_RUNS = 5

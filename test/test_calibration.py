@@ -1,4 +1,4 @@
-"""Unit tests of ar_markers_correction.calibration (no ROS)."""
+"""Unit tests of ar_markers_correction.core.calibration (no ROS)."""
 
 import os
 
@@ -6,12 +6,15 @@ import numpy as np
 import pytest
 import yaml
 
-from ar_markers_correction.calibration import (
-    CalibrationModel, MeasurementRow, THESIS_POLY_X,
-    calibration_residuals, fit_calibration, fit_poly2, fit_poly23, measurement_name,
-    mirror_right_to_left, parse_measurement_name, poly2, poly23, poly23_terms,
-    read_calibration_table, read_measurement_dir, read_measurement_file,
-    write_calibration_table, write_measurement_file)
+from ar_markers_correction.core.calibration import (CalibrationModel, MeasurementRow,
+                                                    THESIS_POLY_X, calibration_residuals,
+                                                    fit_calibration, fit_poly2, fit_poly23,
+                                                    measurement_name, mirror_right_to_left,
+                                                    parse_measurement_name, poly2, poly23,
+                                                    poly23_terms, read_calibration_table,
+                                                    read_measurement_dir, read_measurement_file,
+                                                    write_calibration_table,
+                                                    write_measurement_file)
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 DATA = os.path.join(HERE, 'data')

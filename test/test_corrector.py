@@ -1,14 +1,14 @@
-"""Unit tests of ar_markers_correction.corrector (no ROS)."""
+"""Unit tests of ar_markers_correction.core.corrector (no ROS)."""
 
 import math
 
 import numpy as np
 import pytest
 
-from ar_markers_correction.calibration import CalibrationModel, poly23, THESIS_POLY_Z
-from ar_markers_correction.corrector import (
-    CorrectedMarker, MarkerCorrector, REJECTION_REASONS, rotate_deviation,
-    rotation_from_quaternion, transform_marker)
+from ar_markers_correction.core.calibration import CalibrationModel, poly23, THESIS_POLY_Z
+from ar_markers_correction.core.corrector import (CorrectedMarker, MarkerCorrector,
+                                                  REJECTION_REASONS, rotate_deviation,
+                                                  rotation_from_quaternion, transform_marker)
 
 RAW = (0.07983572036027908, -0.019748251885175705, 3.1474907398223877)
 CORRECTED = (0.08223086916809581, -0.019748251885175705, 2.9944629432260492)

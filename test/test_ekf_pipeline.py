@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from ar_markers_correction.ekf_pipeline import DEFAULTS, EkfSlamPipeline, merge_params
+from ar_markers_correction.core.pipeline import DEFAULTS, EkfSlamPipeline, merge_params
 from ar_markers_correction.filters import TurtlebotEkfSlam
 from ar_markers_correction.filters.angles import wrap_angle
 

@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from ar_markers_correction.ekf_pipeline import DEFAULTS, EkfSlamPipeline
+from ar_markers_correction.core.pipeline import DEFAULTS, EkfSlamPipeline
 
 STILL = [1e-6, 1e-6, 1e-6]
 

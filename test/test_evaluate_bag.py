@@ -31,7 +31,8 @@ except ImportError:  # pragma: no cover - depends on the machine
 from nav_msgs.msg import Odometry  # noqa: E402
 from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
-from ar_markers_correction import evaluation, metrics  # noqa: E402
+from ar_markers_correction.evaluation import evaluation
+from ar_markers_correction.evaluation import metrics  # noqa: E402
 from ar_markers_correction.filters.angles import wrap_angle  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

@@ -1,4 +1,4 @@
-"""Tests of the calibration fitter (ar_markers_correction.calibration_fit, scripts/fit_calibration)
+"""Tests of the calibration fitter (ar_markers_correction.calibration.fit_report, scripts/fit_calibration)
 on the thesis' data: Figure 9.17 (bias table) and Figure 9.22 (standard deviations)."""
 
 import os
@@ -7,11 +7,14 @@ import subprocess
 import numpy as np
 import pytest
 
-from ar_markers_correction.calibration import (CalibrationModel, THESIS_POLY_X_DEV,
-                                               THESIS_POLY_Z_DEV, measurement_name, poly2, read_calibration_table,
-                                               write_calibration_table, write_measurement_file)
-from ar_markers_correction.calibration_fit import (fit, fit_deviation, format_report,
-                                                   load_measurements, main, read_deviation_data)
+from ar_markers_correction.core.calibration import (CalibrationModel, THESIS_POLY_X_DEV,
+                                                    THESIS_POLY_Z_DEV, measurement_name, poly2,
+                                                    read_calibration_table,
+                                                    write_calibration_table,
+                                                    write_measurement_file)
+from ar_markers_correction.calibration.fit_report import (fit, fit_deviation, format_report,
+                                                          load_measurements, main,
+                                                          read_deviation_data)
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
@@ -146,7 +149,7 @@ def test_bad_inputs_are_named(tmp_path, capsys):
 
 def test_plot_in_process(tmp_path, thesis_fit):
     pytest.importorskip('matplotlib')
-    from ar_markers_correction.calibration_fit import plot_fit
+    from ar_markers_correction.calibration.fit_report import plot_fit
     png = str(tmp_path / 'fit.png')
     plot_fit(thesis_fit, png)
     with open(png, 'rb') as f:

@@ -1,4 +1,4 @@
-"""Tests of the Gazebo tag models and worlds (ar_markers_correction.gazebo_models, thesis §13.4):
+"""Tests of the Gazebo tag models and worlds (ar_markers_correction.sim.gazebo_models, thesis §13.4):
 the textures decode to their ids, the XML parses, the box is the thesis' and each world places
 every marker of its YAML at its position, height and facing."""
 
@@ -14,9 +14,9 @@ import pytest
 
 cv2 = pytest.importorskip('cv2')
 
-from ar_markers_correction import gazebo_models as gm  # noqa: E402
-from ar_markers_correction.transforms import rpy_matrix  # noqa: E402
-from ar_markers_correction.simulator import load_world  # noqa: E402
+from ar_markers_correction.sim import gazebo_models as gm  # noqa: E402
+from ar_markers_correction.core.transforms import rpy_matrix  # noqa: E402
+from ar_markers_correction.sim.simulator import load_world  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
@@ -68,9 +68,9 @@ def test_local_image_helper_matches_the_detector_module():
     local = gm._draw_marker(23, 900, 50)
     assert _detect(local)[0] == [23]
     try:
-        from ar_markers_correction.aruco_detection import generate_marker_image
+        from ar_markers_correction.vision.aruco_detection import generate_marker_image
     except ImportError:
-        pytest.skip('ar_markers_correction.aruco_detection not there')
+        pytest.skip('ar_markers_correction.vision.aruco_detection not there')
     np.testing.assert_array_equal(local, generate_marker_image('DICT_ARUCO_ORIGINAL', 23, 900, 50))
 
 

@@ -1,4 +1,4 @@
-"""The practice grader (ar_markers_correction.grader), the skeleton and the notebook.
+"""The practice grader (ar_markers_correction.evaluation.grader), the skeleton and the notebook.
 
 * the reference implementation (the package's classes, re-exported by
   test/data/practice_reference.py) scores full marks, exit status 0;
@@ -19,7 +19,8 @@ import textwrap
 import numpy as np
 import pytest
 
-from ar_markers_correction import filters, grader
+from ar_markers_correction import filters
+from ar_markers_correction.evaluation import grader
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)

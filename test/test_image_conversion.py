@@ -1,4 +1,4 @@
-"""Unit tests of ar_markers_correction.image_conversion and detection_msgs (no roscore).
+"""Unit tests of ar_markers_correction.nodes.image_conversion and detection_msgs (no roscore).
 
 Duck-typed image messages, so they also run without ROS (Python 3.8 venv); the round trip
 through a real sensor_msgs/Image runs where sensor_msgs is importable.
@@ -8,8 +8,9 @@ from types import SimpleNamespace as NS
 import numpy as np
 import pytest
 
-from ar_markers_correction.image_conversion import (ImageConversionError, image_to_detector_input,
-                                                   image_to_numpy, numpy_to_image)
+from ar_markers_correction.nodes.image_conversion import (ImageConversionError,
+                                                          image_to_detector_input, image_to_numpy,
+                                                          numpy_to_image)
 
 
 class FakeImage(object):
@@ -75,8 +76,8 @@ def test_real_sensor_msgs_image():
 
 
 def test_markers_from_detections_skips_nan_and_overrides_frame():
-    from ar_markers_correction.aruco_detection import DetectionResult
-    from ar_markers_correction.detection_msgs import markers_from_detections
+    from ar_markers_correction.vision.aruco_detection import DetectionResult
+    from ar_markers_correction.nodes.detection_msgs import markers_from_detections
 
     class M(object):
         def __init__(self):

@@ -24,10 +24,11 @@ if shutil.which('roslaunch') is None or subprocess.call(
         stderr=subprocess.DEVNULL) != 0:
     pytest.skip('the catkin workspace is not sourced', allow_module_level=True)
 
-from ar_markers_correction import bundled, simulator  # noqa: E402
-from ar_markers_correction.offline import run_bag  # noqa: E402
-from ar_markers_correction.replay import replay  # noqa: E402
-from ar_markers_correction.sim_bag import mount_args, write_bag  # noqa: E402
+from ar_markers_correction.datasets import bundled
+from ar_markers_correction.sim import simulator  # noqa: E402
+from ar_markers_correction.tools.offline import run_bag  # noqa: E402
+from ar_markers_correction.tools.replay import replay  # noqa: E402
+from ar_markers_correction.tools.sim_bag import mount_args, write_bag  # noqa: E402
 
 
 def poses(bag, topic):
@@ -103,7 +104,7 @@ def test_offline_agrees_with_live_replay(tmp_path):
 
 def test_the_node_saves_its_map_and_starts_from_it(tmp_path):
     """~map_file: the map is on disk after the run; a second start begins on it."""
-    from ar_markers_correction.map_file import load_map
+    from ar_markers_correction.core.map_file import load_map
     world = simulator.load_world(bundled.path('config/worlds/cirs_real.yaml'))
     sim = simulator.simulate(world, seed=6, duration=25.0)
     in_bag = str(tmp_path / 'in.bag')

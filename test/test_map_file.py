@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from ar_markers_correction.ekf_pipeline import EkfSlamPipeline
-from ar_markers_correction.map_file import MapFileError, load_map, save_map
+from ar_markers_correction.core.pipeline import EkfSlamPipeline
+from ar_markers_correction.core.map_file import MapFileError, load_map, save_map
 from test_ekf_pipeline import LANDMARKS, run_pipeline, start_params, synthetic_run
 
 

@@ -1,4 +1,4 @@
-"""Unit tests of the measuring script (thesis §13.1): ar_markers_correction.measurement and
+"""Unit tests of the measuring script (thesis §13.1): ar_markers_correction.calibration.measurement and
 the bag path of measure_node (skipped when rosbag is not importable)."""
 
 import os
@@ -8,9 +8,9 @@ import sys
 import numpy as np
 import pytest
 
-from ar_markers_correction.calibration import read_calibration_table, read_measurement_file
-from ar_markers_correction.measurement import (MarkerCollector, append_table_row,
-                                               measurement_target)
+from ar_markers_correction.core.calibration import read_calibration_table, read_measurement_file
+from ar_markers_correction.calibration.measurement import (MarkerCollector, append_table_row,
+                                                           measurement_target)
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
@@ -180,7 +180,7 @@ def test_collect_from_bag(tmp_path):
     bag = str(tmp_path / 'm.bag')
     frames = _frames(200)
     _write_bag(bag, frames)
-    from ar_markers_correction.measure_node import collect_from_bag
+    from ar_markers_correction.nodes.measure_node import collect_from_bag
     c = MarkerCollector(16, count=100)
     seen = []
     n_frames = collect_from_bag(c, bag, progress=seen.append)
@@ -195,7 +195,7 @@ def test_collect_from_bag(tmp_path):
 def test_collect_from_bag_names_a_missing_topic(tmp_path):
     bag = str(tmp_path / 'm.bag')
     _write_bag(bag, _frames(3), topic='/other')
-    from ar_markers_correction.measure_node import collect_from_bag
+    from ar_markers_correction.nodes.measure_node import collect_from_bag
     with pytest.raises(ValueError, match='no topic /ar_detector/ar_markers.*/other'):
         collect_from_bag(MarkerCollector(16, 10), bag)
 
@@ -203,7 +203,7 @@ def test_collect_from_bag_names_a_missing_topic(tmp_path):
 def test_main_on_a_bag_writes_the_file_and_the_table(tmp_path, capsys):
     bag = str(tmp_path / 'm.bag')
     _write_bag(bag, _frames(150))
-    from ar_markers_correction.measure_node import main
+    from ar_markers_correction.nodes.measure_node import main
     name = str(tmp_path / '1-2_2')
     table = str(tmp_path / 'table.tsv')
     assert main([name, '--bag', bag, '--table', table, '--quiet']) == 0
@@ -223,7 +223,7 @@ def test_main_on_a_bag_writes_the_file_and_the_table(tmp_path, capsys):
 def test_main_end_of_bag_fails_unless_partial(tmp_path, capsys):
     bag = str(tmp_path / 'm.bag')
     _write_bag(bag, _frames(20))   # 15 readings of marker 16
-    from ar_markers_correction.measure_node import main
+    from ar_markers_correction.nodes.measure_node import main
     out_dir = str(tmp_path / 'out')
     assert main(['--x', '0.4', '--z', '1', '--out-dir', out_dir, '--bag', bag, '--quiet']) == 1
     assert 'end of the bag with 15 of 100 readings' in capsys.readouterr().err

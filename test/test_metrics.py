@@ -1,10 +1,10 @@
-"""Unit tests of ar_markers_correction.metrics: closed forms and independent computations."""
+"""Unit tests of ar_markers_correction.evaluation.metrics: closed forms and independent computations."""
 import math
 
 import numpy as np
 import pytest
 
-from ar_markers_correction import metrics
+from ar_markers_correction.evaluation import metrics
 from ar_markers_correction.filters.angles import wrap_angle
 from ar_markers_correction.filters.gating import chi2_threshold
 

@@ -1,4 +1,4 @@
-"""MRCLAM conversion (ar_markers_correction.mrclam) on the first lines of the real files.
+"""MRCLAM conversion (ar_markers_correction.datasets.mrclam) on the first lines of the real files.
 
 The dataset is read-only and not part of the repository: /work/shared/data/mrclam or
 ../shared/data/mrclam next to the repository. Without it these tests skip, saying so. Only the
@@ -10,9 +10,9 @@ import os
 import numpy as np
 import pytest
 
-from ar_markers_correction import mrclam
-from ar_markers_correction.ekf_pipeline import EkfSlamPipeline
-from ar_markers_correction.pipeline_runner import PipelineRunner
+from ar_markers_correction.datasets import mrclam
+from ar_markers_correction.core.pipeline import EkfSlamPipeline
+from ar_markers_correction.core.pipeline_runner import PipelineRunner
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DATA = mrclam.find_dataset(dirs=mrclam.DATASET_DIRS + (
@@ -190,7 +190,7 @@ def test_fit_sensor_model_recovers_known_sigmas():
 def test_bag_round_trip(tmp_path, robot3):
     rosbag = pytest.importorskip('rosbag')
     assert rosbag
-    from ar_markers_correction import sim_bag
+    from ar_markers_correction.tools import sim_bag
     assert mrclam.bag_epoch() == sim_bag.T0
     path = str(tmp_path / 'r3.bag')
     counts = mrclam.write_bag(robot3, path)

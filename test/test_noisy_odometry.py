@@ -3,7 +3,7 @@ import math
 
 import numpy as np
 
-from ar_markers_correction.odom_noise import NoisyOdometry, OdomNoiseInjector
+from ar_markers_correction.core.odom_noise import NoisyOdometry, OdomNoiseInjector
 
 
 def test_starts_at_the_first_pose_and_rotates_the_covariance():

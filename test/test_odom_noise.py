@@ -1,13 +1,14 @@
-"""Unit tests of ar_markers_correction.odom_noise (no ROS)."""
+"""Unit tests of ar_markers_correction.core.odom_noise (no ROS)."""
 
 import math
 
 import numpy as np
 import pytest
 
-from ar_markers_correction.odom_noise import (
-    OdomNoiseInjector, motion_jacobians, motion_model, pose_covariance_6x6,
-    propagate_covariance, twist_covariance_6x6, wrap_angle, yaw_to_quaternion)
+from ar_markers_correction.core.odom_noise import (OdomNoiseInjector, motion_jacobians,
+                                                   motion_model, pose_covariance_6x6,
+                                                   propagate_covariance, twist_covariance_6x6,
+                                                   wrap_angle, yaw_to_quaternion)
 
 
 def run(inj, stamps, v, w):

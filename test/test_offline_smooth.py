@@ -14,9 +14,11 @@ import pytest
 rosbag = pytest.importorskip('rosbag')
 pytest.importorskip('ar_markers_correction.msg')
 
-from ar_markers_correction import bundled, evaluation, simulator  # noqa: E402
-from ar_markers_correction.offline import run_bag  # noqa: E402
-from ar_markers_correction.sim_bag import mount_args, write_bag  # noqa: E402
+from ar_markers_correction.datasets import bundled
+from ar_markers_correction.evaluation import evaluation
+from ar_markers_correction.sim import simulator  # noqa: E402
+from ar_markers_correction.tools.offline import run_bag  # noqa: E402
+from ar_markers_correction.tools.sim_bag import mount_args, write_bag  # noqa: E402
 
 
 def read(bag, topic):

@@ -1,4 +1,4 @@
-"""Unit tests of ar_markers_correction.simulator (ROS-free; no roscore)."""
+"""Unit tests of ar_markers_correction.sim.simulator (ROS-free; no roscore)."""
 
 import copy
 import math
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import yaml
 
-from ar_markers_correction import calibration
-from ar_markers_correction import simulator as sim
+from ar_markers_correction.core import calibration
+from ar_markers_correction.sim import simulator as sim
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 WORLDS = os.path.join(ROOT, 'config', 'worlds')

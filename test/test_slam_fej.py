@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from ar_markers_correction.ekf_pipeline import DEFAULTS, EkfSlamPipeline
+from ar_markers_correction.core.pipeline import DEFAULTS, EkfSlamPipeline
 from ar_markers_correction.filters import TurtlebotEkfSlam
 
 

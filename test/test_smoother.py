@@ -19,16 +19,17 @@ import os
 import numpy as np
 import pytest
 
-from ar_markers_correction import bundled, simulator
-from ar_markers_correction.ekf_pipeline import EkfSlamPipeline
+from ar_markers_correction.datasets import bundled
+from ar_markers_correction.sim import simulator
+from ar_markers_correction.core.pipeline import EkfSlamPipeline
 from ar_markers_correction.filters.gating import chi2_threshold
-from ar_markers_correction.metrics import interpolate_poses, nees
-from ar_markers_correction.pipeline_runner import PipelineRunner, feed, sim_events
-from ar_markers_correction.smoother import (HUBER_K, INCREMENT_JITTER, VAGUE_LANDMARK_SIGMA,
-                                            BlockTridiagonal, Problem, RunHistory,
-                                            build_problem, key_times, normal_equations,
-                                            odometry_residuals, sighting_residuals, solve,
-                                            solve_linear, total_cost)
+from ar_markers_correction.evaluation.metrics import interpolate_poses, nees
+from ar_markers_correction.core.pipeline_runner import PipelineRunner, feed, sim_events
+from ar_markers_correction.core.smoother import (HUBER_K, INCREMENT_JITTER, VAGUE_LANDMARK_SIGMA,
+                                                 BlockTridiagonal, Problem, RunHistory,
+                                                 build_problem, key_times, normal_equations,
+                                                 odometry_residuals, sighting_residuals, solve,
+                                                 solve_linear, total_cost)
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 H_FD = 1e-6     # central-difference step

@@ -4,9 +4,9 @@ import math
 import numpy as np
 import pytest
 
-from ar_markers_correction.transforms import (quaternion_to_matrix, quaternion_to_yaw,
-                                              rpy_matrix, se2_compose, se2_compose_jacobians,
-                                              se2_inverse, yaw_to_quaternion)
+from ar_markers_correction.core.transforms import (quaternion_to_matrix, quaternion_to_yaw,
+                                                   rpy_matrix, se2_compose, se2_compose_jacobians,
+                                                   se2_inverse, yaw_to_quaternion)
 from numdiff import numerical_jacobian
 
 RNG = np.random.RandomState(5)

@@ -1,0 +1,277 @@
+"""Marker corrector core: gate, bias-correct and attach uncertainties to detections.
+
+ROS-free (numpy only): the ``dataGetter.py`` node feeds it the markers of each
+``/ar_detector/ar_markers`` MarkerArray as ``(id, x, y, z)`` tuples in the
+camera optical frame and publishes what comes back, after moving it to
+``base_link`` (tf2 gives the rotation R and translation t)::
+
+    position_base  = R @ position_cam + t
+    deviation_base = rotate_deviation(R, deviation_cam)[1]
+
+Gating (:meth:`MarkerCorrector.process`)
+----------------------------------------
+Each detection is accepted or rejected for the first reason that applies, in
+this order, and each rejection is counted under its reason:
+
+``'unknown_id'``
+    id not in ``accepted_ids`` (the thesis' ``[16 ... 23]``).
+``'non_finite'``
+    x, y or z (measured or corrected) is NaN or infinite.
+``'behind_camera'``
+    measured z <= 0 or corrected z <= 0: no real detection is there, and the
+    calibration surfaces mean nothing there.
+``'out_of_range'``
+    corrected z > ``max_range_z`` (4.5 m; the thesis gates on the corrected
+    z, ``poly23(polyZ, x, z) <= 4.5``, and so do we).
+
+Carrying a standard deviation through a rotation
+------------------------------------------------
+The thesis rotates the std-dev vector as if it were a point
+(``do_transform_point`` with the translation zeroed): ``R @ sigma``.  That is
+not a standard deviation: components can come out negative and, at 45 deg,
+(sx + sz)/sqrt(2) replaces the right sqrt((sx**2 + sz**2)/2).  We treat the
+per-axis std devs as an axis-aligned Gaussian, covariance ``C = diag(sigma**2)``
+in the camera frame, and rotate the covariance: ``C' = R C R^T``.
+:func:`rotate_deviation` returns both the full ``C'`` (exact; keep it if the
+consumer can use a 3x3 covariance) and ``sqrt(diag(C'))`` (the per-axis std
+devs, always >= 0), which is what goes into the ``deviation`` field of
+``BetterPoints``: that message carries no correlations, so the off-diagonal
+terms of ``C'`` are dropped there.  For the camera mounted level and looking
+forward the rotation is a permutation of axes (optical z -> base x, optical
+x -> base -y), ``C'`` stays diagonal and nothing is lost.
+"""
+
+import collections
+import math
+import numbers
+
+import numpy as np
+
+from ar_markers_correction.core.calibration import CalibrationModel
+
+__all__ = ['MarkerCorrector', 'CorrectedMarker', 'rotate_deviation',
+           'rotation_from_quaternion', 'transform_marker',
+           'DEFAULT_ACCEPTED_IDS', 'DEFAULT_MAX_RANGE_Z', 'REJECTION_REASONS']
+
+#: The thesis' accepted ArUco ids (``markersAcceptats``).
+DEFAULT_ACCEPTED_IDS = (16, 17, 18, 19, 20, 21, 22, 23)
+#: Largest accepted corrected z (m).
+DEFAULT_MAX_RANGE_Z = 4.5
+#: Rejection reasons, in the order they are tested.
+REJECTION_REASONS = ('unknown_id', 'non_finite', 'behind_camera', 'out_of_range')
+
+_CorrectedMarker = collections.namedtuple('CorrectedMarker', ['id', 'position', 'deviation'])
+
+
+class CorrectedMarker(_CorrectedMarker):
+    """One accepted marker.
+
+    Attributes
+    ----------
+    id : int
+        ArUco id.
+    position : ndarray, shape (3,)
+        Corrected position (m), in the frame of the input (the camera optical
+        frame for :meth:`MarkerCorrector.process`).
+    deviation : ndarray, shape (3,)
+        Standard deviations of x, y, z (m), same frame.
+    """
+
+    __slots__ = ()
+
+    @property
+    def covariance(self):
+        """``diag(deviation**2)``, shape (3, 3) (correlations are not kept)."""
+        return np.diag(np.square(self.deviation))
+
+
+def _check_rotation(R):
+    R = np.asarray(R, dtype=float)
+    if R.shape != (3, 3):
+        raise ValueError('rotation: expected a 3x3 matrix, got shape %s' % (R.shape,))
+    if not np.all(np.isfinite(R)):
+        raise ValueError('rotation: contains NaN or inf')
+    if not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+        raise ValueError('rotation: not a rotation matrix (R R^T != I or det(R) < 0)')
+    return R
+
+
+def rotate_deviation(R, sigma):
+    """Carry per-axis standard deviations through a rotation.
+
+    Parameters
+    ----------
+    R : array_like, shape (3, 3)
+        Rotation from the frame of ``sigma`` to the target frame
+        (``v_target = R @ v_source``).
+    sigma : array_like, shape (3,)
+        Standard deviations (m) along the source axes (independent axes).
+
+    Returns
+    -------
+    cov : ndarray, shape (3, 3)
+        ``R diag(sigma**2) R^T``, the covariance in the target frame.
+    std : ndarray, shape (3,)
+        ``sqrt(diag(cov))``, the per-axis std devs in the target frame.
+
+    Raises
+    ------
+    ValueError
+        If R is not a 3x3 rotation or sigma not 3 finite values >= 0.
+    """
+    R = _check_rotation(R)
+    sigma = np.asarray(sigma, dtype=float)
+    if sigma.shape != (3,) or not np.all(np.isfinite(sigma)) or np.any(sigma < 0):
+        raise ValueError('rotate_deviation: sigma must be 3 finite values >= 0, got %r'
+                         % (sigma,))
+    cov = R @ np.diag(sigma ** 2) @ R.T
+    cov = 0.5 * (cov + cov.T)
+    return cov, np.sqrt(np.clip(np.diag(cov), 0.0, None))
+
+
+def rotation_from_quaternion(x, y, z, w):
+    """Rotation matrix of a quaternion in ROS order (x, y, z, w); normalised first.
+
+    ``geometry_msgs/Quaternion`` of a tf2 ``TransformStamped`` goes straight in.
+    """
+    q = np.array([x, y, z, w], dtype=float)
+    n = np.linalg.norm(q)
+    if not np.isfinite(n) or n < 1e-9:
+        raise ValueError('rotation_from_quaternion: not a valid quaternion %r' % (q,))
+    x, y, z, w = q / n
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def transform_marker(marker, R, t):
+    """Move a :class:`CorrectedMarker` to another frame.
+
+    Parameters
+    ----------
+    marker : CorrectedMarker
+    R : array_like, shape (3, 3)
+        Rotation, source -> target.
+    t : array_like, shape (3,)
+        Translation (m), the source origin in the target frame.
+
+    Returns
+    -------
+    marker : CorrectedMarker
+        ``position = R @ p + t``, ``deviation = rotate_deviation(R, sigma)[1]``.
+    cov : ndarray, shape (3, 3)
+        The full covariance of the position in the target frame.
+    """
+    R = _check_rotation(R)
+    t = np.asarray(t, dtype=float).reshape(3)
+    cov, std = rotate_deviation(R, marker.deviation)
+    return CorrectedMarker(marker.id, R @ np.asarray(marker.position, dtype=float) + t, std), cov
+
+
+class MarkerCorrector(object):
+    """Gate, correct and attach standard deviations to ArUco detections.
+
+    Parameters
+    ----------
+    model : CalibrationModel, optional
+        Bias correction and std-dev model (default: the thesis'; use
+        ``CalibrationModel.identity()`` to switch the correction off).
+    accepted_ids : iterable of int, optional
+        Marker ids to keep (default ``DEFAULT_ACCEPTED_IDS``, 16-23).
+    max_range_z : float, optional
+        Largest accepted corrected z (m, default 4.5).
+
+    Attributes
+    ----------
+    rejected : dict
+        Count of rejected detections per reason of ``REJECTION_REASONS``.
+    accepted : int
+        Count of accepted detections.
+    """
+
+    def __init__(self, model=None, accepted_ids=DEFAULT_ACCEPTED_IDS,
+                 max_range_z=DEFAULT_MAX_RANGE_Z):
+        self.model = CalibrationModel.thesis_default() if model is None else model
+        if not isinstance(self.model, CalibrationModel):
+            raise ValueError('MarkerCorrector: model must be a CalibrationModel, got %s'
+                             % type(self.model).__name__)
+        ids = []
+        for i in accepted_ids:
+            if isinstance(i, bool) or not isinstance(i, numbers.Integral):
+                raise ValueError('MarkerCorrector: accepted_ids must be integers, got %r' % (i,))
+            ids.append(int(i))
+        self.accepted_ids = frozenset(ids)
+        if (isinstance(max_range_z, bool) or not isinstance(max_range_z, numbers.Real)
+                or not max_range_z > 0 or not math.isfinite(max_range_z)):
+            raise ValueError('MarkerCorrector: max_range_z must be a finite number > 0 (m), '
+                             'got %r' % (max_range_z,))
+        self.max_range_z = float(max_range_z)
+        self.reset_counters()
+
+    def reset_counters(self):
+        """Set all counters to 0."""
+        self.rejected = dict((r, 0) for r in REJECTION_REASONS)
+        self.accepted = 0
+
+    def classify(self, marker_id, x, y, z):
+        """Correct one detection, or say why it is rejected (no counting).
+
+        Returns
+        -------
+        (CorrectedMarker or None, str or None)
+            The accepted marker and None, or None and the rejection reason.
+        """
+        try:
+            mid = int(marker_id)
+            if mid != marker_id:
+                raise ValueError
+        except (TypeError, ValueError, OverflowError):
+            return None, 'unknown_id'
+        if mid not in self.accepted_ids:
+            return None, 'unknown_id'
+        try:
+            raw = np.array([x, y, z], dtype=float)
+        except (TypeError, ValueError):
+            return None, 'non_finite'
+        if not np.all(np.isfinite(raw)):
+            return None, 'non_finite'
+        if raw[2] <= 0.0:
+            return None, 'behind_camera'
+        try:
+            xc, yc, zc = self.model.correct(float(raw[0]), float(raw[1]), float(raw[2]))
+        except OverflowError:  # Python floats raise instead of giving inf
+            return None, 'non_finite'
+        position = np.array([xc, yc, zc], dtype=float)
+        if not np.all(np.isfinite(position)):
+            return None, 'non_finite'
+        if position[2] <= 0.0:
+            return None, 'behind_camera'
+        if position[2] > self.max_range_z:
+            return None, 'out_of_range'
+        deviation = np.array(self.model.deviation(xc, zc), dtype=float)
+        return CorrectedMarker(mid, position, deviation), None
+
+    def process(self, detections):
+        """Correct the detections of one image.
+
+        Parameters
+        ----------
+        detections : iterable of (id, x, y, z)
+            ArUco id and measured position (m) in the camera optical frame.
+
+        Returns
+        -------
+        list of CorrectedMarker
+            The accepted markers, in input order, still in the camera frame.
+            The rejected ones are counted in :attr:`rejected`.
+        """
+        out = []
+        for det in detections:
+            marker, reason = self.classify(*det)
+            if marker is None:
+                self.rejected[reason] += 1
+            else:
+                self.accepted += 1
+                out.append(marker)
+        return out

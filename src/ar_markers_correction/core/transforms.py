@@ -1,0 +1,75 @@
+"""Small rigid-body helpers shared by the nodes and tools (ROS-free, numpy only).
+
+Quaternions are ``(x, y, z, w)``, the order of ``geometry_msgs/Quaternion`` and of tf.
+SE(2) poses are ``(x, y, yaw)`` with yaw in radians, counter-clockwise (REP 103).
+"""
+import math
+
+import numpy as np
+
+from ar_markers_correction.filters.angles import wrap_angle
+
+
+def quaternion_to_matrix(q):
+    """Rotation matrix (3, 3) of a quaternion ``(x, y, z, w)``; it is normalised first.
+
+    Raises ValueError for a zero-length or non-finite quaternion.
+    """
+    x, y, z, w = [float(v) for v in q]
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    if not np.isfinite(n) or n < 1e-12:
+        raise ValueError('quaternion %r has no rotation (zero length or non-finite)' % (tuple(q),))
+    x, y, z, w = x / n, y / n, z / n, w / n
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def yaw_to_quaternion(yaw):
+    """Quaternion ``(x, y, z, w)`` of a rotation of ``yaw`` radians about z."""
+    return (0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0))
+
+
+def quaternion_to_yaw(q):
+    """Yaw (rotation about z, radians in [-pi, pi)) of a quaternion ``(x, y, z, w)``."""
+    x, y, z, w = [float(v) for v in q]
+    return float(wrap_angle(math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))))
+
+
+def se2_compose(a, b):
+    """Pose composition ``a ⊕ b`` of two SE(2) poses ``(x, y, yaw)``."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return np.array([a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1],
+                     float(wrap_angle(a[2] + b[2]))])
+
+
+def se2_compose_jacobians(a, b):
+    """Jacobians ``(J_a, J_b)``, each (3, 3), of :func:`se2_compose` w.r.t. ``a`` and ``b``."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    ja = np.array([[1.0, 0.0, -s * b[0] - c * b[1]],
+                   [0.0, 1.0, c * b[0] - s * b[1]],
+                   [0.0, 0.0, 1.0]])
+    jb = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return ja, jb
+
+
+def se2_inverse(a):
+    """Inverse ``⊖a`` of an SE(2) pose."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return np.array([-c * a[0] - s * a[1], s * a[0] - c * a[1], float(wrap_angle(-a[2]))])
+
+
+def rpy_matrix(roll, pitch, yaw):
+    """Rotation ``Rz(yaw) · Ry(pitch) · Rx(roll)`` (3, 3): fixed axes x, y, z.
+
+    The convention of URDF/SDF ``rpy`` and of tf's ``static_transform_publisher x y z yaw
+    pitch roll``.
+    """
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                     [-sp, cp * sr, cp * cr]])

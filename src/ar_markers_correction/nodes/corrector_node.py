@@ -1,0 +1,207 @@
+"""ROS wrapper of the marker corrector (node ``ar_marker_corrector``, executable dataGetter.py).
+
+ROS Parameters (defaults in ``config/corrector.yaml``)
+-----------------------------------------------------
+~accepted_ids : list of int, [16, ..., 23]
+    ArUco ids kept; the others are counted as ``unknown_id``.
+~max_range : float, 4.5
+    Largest accepted corrected z (m).
+~camera_frame : str, 'camera_aruco'
+    Frame the detections are expressed in (the thesis overrides the image's frame with it).
+~use_message_frame : bool, False
+    Use each marker's ``header.frame_id`` instead of ``~camera_frame`` (when it is set).
+~target_frame : str, 'base_link'
+~calibration_file : str, ''
+    Calibration YAML (``config/calibration_thesis.yaml`` format); '' = the thesis' values.
+~correction_enabled : bool, True
+    False keeps the deviation model but switches the bias surfaces off (for comparisons).
+~tf_timeout : float, 0.2
+    Seconds to wait for the transform at a message's stamp before that frame is dropped.
+    After a failed lookup the next frames do not wait (so none is lost behind a blocked
+    callback) until a lookup succeeds again.
+~reset_jump : float, 1.0
+    A stamp jump backwards larger than this (s) is a restart (bag looped): say so, go on.
+
+Subscribers
+-----------
+/ar_detector/ar_markers (visualization_msgs/MarkerArray)
+    One marker per detection: id, header (image stamp), pose.position in the camera frame.
+
+Publishers
+----------
+/diagnostics (diagnostic_msgs/DiagnosticArray), 1 Hz
+    Its counters: accepted, rejected by reason, dropped by reason;
+    WARN while something is being dropped.
+/correctedPosition (ar_markers_correction/PointArray)
+    Accepted markers in ``~target_frame``: corrected position and per-axis standard
+    deviation (the covariance diag(σ²) rotated by the mount rotation, see
+    ``corrector.rotate_deviation``). Published for every non-empty input frame (empty when
+    nothing was accepted), as in the thesis.
+"""
+
+import numpy as np
+import rospy
+import tf2_ros
+from visualization_msgs.msg import MarkerArray
+
+from ar_markers_correction.msg import BetterPoints, PointArray
+
+from ar_markers_correction.core.calibration import CalibrationModel
+from ar_markers_correction.core.corrector import DEFAULT_ACCEPTED_IDS, MarkerCorrector, REJECTION_REASONS, transform_marker
+from ar_markers_correction.nodes.ros_util import Diagnostics, DropCounter, get_params
+from ar_markers_correction.core.transforms import quaternion_to_matrix
+
+DEFAULTS = {
+    'accepted_ids': list(DEFAULT_ACCEPTED_IDS),
+    'max_range': 4.5,
+    'camera_frame': 'camera_aruco',
+    'use_message_frame': False,
+    'target_frame': 'base_link',
+    'calibration_file': '',
+    'correction_enabled': True,
+    'tf_timeout': 0.2,
+    'reset_jump': 1.0,
+}
+
+REASON_TEXT = {
+    'unknown_id': 'marker id not in ~accepted_ids',
+    'non_finite': 'marker position is NaN or infinite',
+    'behind_camera': 'marker behind the camera (z <= 0)',
+    'out_of_range': 'marker farther than ~max_range',
+}
+
+
+def load_model(cfg):
+    """The calibration model the parameters ask for."""
+    model = (CalibrationModel.from_yaml(cfg['calibration_file']) if cfg['calibration_file']
+             else CalibrationModel.thesis_default())
+    if not cfg['correction_enabled']:
+        model = CalibrationModel.identity(model.polyX_dev, model.polyZ_dev, model.sigma_y,
+                                          model.sigma_floor)
+    return model
+
+
+class CorrectorNode(object):
+    """All ROS contact of the corrector; the maths is in :class:`MarkerCorrector`."""
+
+    def __init__(self):
+        self.cfg = get_params(DEFAULTS)
+        self.model = load_model(self.cfg)
+        self.corrector = MarkerCorrector(self.model, self.cfg['accepted_ids'],
+                                         float(self.cfg['max_range']))
+        self.drops = DropCounter('ar_marker_corrector')
+        self.reported = dict(self.corrector.rejected)
+        self.last_stamp = None
+        self.published = 0
+        self.tf_ok = True
+        self.tf_buffer = tf2_ros.Buffer(rospy.Duration(120.0))
+        self.tf_listener = tf2_ros.TransformListener(self.tf_buffer)
+        self.pub = rospy.Publisher('/correctedPosition', PointArray, queue_size=10)
+        self.diagnostics = Diagnostics('ar_marker_corrector', lambda: dict(
+            [('frames published', self.published), ('markers accepted', self.corrector.accepted)]
+            + [('rejected ' + k, n) for k, n in sorted(self.corrector.rejected.items())]),
+            self.drops)
+        self.sub = rospy.Subscriber('/ar_detector/ar_markers', MarkerArray, self.on_markers,
+                                    queue_size=100)
+        rospy.loginfo('ar_marker_corrector: ids %s, range <= %.2f m, %s -> %s, correction %s (%s)',
+                      sorted(self.corrector.accepted_ids), self.corrector.max_range_z,
+                      self.cfg['camera_frame'], self.cfg['target_frame'],
+                      'on' if self.cfg['correction_enabled'] else 'OFF',
+                      self.cfg['calibration_file'] or 'thesis defaults')
+
+    def source_frame(self, marker):
+        frame = marker.header.frame_id.lstrip('/')
+        return frame if (self.cfg['use_message_frame'] and frame) else self.cfg['camera_frame']
+
+    def lookup(self, source, stamp):
+        """(R, t) of source → target at ``stamp``, or None (counted) when tf cannot give it."""
+        # Wait up to tf_timeout while tf works; once a lookup failed, do not wait again until
+        # one succeeds: frames queued behind a blocked callback would be lost uncounted.
+        timeout = self.cfg['tf_timeout'] if self.tf_ok else 0.0
+        try:
+            tf = self.tf_buffer.lookup_transform(self.cfg['target_frame'], source, stamp,
+                                                 rospy.Duration(timeout))
+        except (tf2_ros.LookupException, tf2_ros.ConnectivityException,
+                tf2_ros.ExtrapolationException, tf2_ros.TransformException) as err:
+            self.tf_ok = False
+            self.drops.count('no_transform', 'no transform %s -> %s at %.3f s yet, frame dropped'
+                             ' (%s)' % (source, self.cfg['target_frame'], stamp.to_sec(),
+                                        str(err).splitlines()[0] if str(err) else type(err).__name__))
+            return None
+        self.tf_ok = True
+        r = tf.transform.rotation
+        t = tf.transform.translation
+        return quaternion_to_matrix((r.x, r.y, r.z, r.w)), np.array([t.x, t.y, t.z])
+
+    def on_markers(self, msg):
+        if not msg.markers:
+            self.drops.count('empty', 'empty MarkerArray, nothing to correct', 'info')
+            return
+        stamp = msg.markers[0].header.stamp
+        t = stamp.to_sec()
+        if self.last_stamp is not None and t < self.last_stamp:
+            if self.last_stamp - t > self.cfg['reset_jump']:
+                rospy.logwarn('ar_marker_corrector: stamps jumped back %.1f s (bag restarted?): '
+                              'starting over', self.last_stamp - t)
+            else:
+                self.drops.count('stale', 'MarkerArray at %.3f s is older than one already '
+                                 'processed (%.3f s): dropped' % (t, self.last_stamp))
+                return
+        self.last_stamp = t
+        out = PointArray()
+        transforms = {}
+        lost_tf = False
+        for m in msg.markers:
+            p = m.pose.position
+            accepted = self.corrector.process([(m.id, p.x, p.y, p.z)])
+            if not accepted:
+                continue
+            source = self.source_frame(m)
+            key = (source, m.header.stamp)
+            if key not in transforms:
+                transforms[key] = self.lookup(source, m.header.stamp)
+            if transforms[key] is None:
+                lost_tf = True
+                continue
+            R, tvec = transforms[key]
+            moved, _ = transform_marker(accepted[0], R, tvec)
+            out.points.append(self._to_msg(moved, m.header.stamp))
+        self._report_rejections()
+        if lost_tf and not out.points:
+            return   # the frame waited for tf in vain: counted, nothing to publish
+        self.pub.publish(out)
+        self.published += 1
+
+    def _to_msg(self, marker, stamp):
+        bp = BetterPoints()
+        bp.id = int(marker.id)
+        for field, vec in ((bp.position, marker.position), (bp.deviation, marker.deviation)):
+            field.header.stamp = stamp
+            field.header.frame_id = self.cfg['target_frame']
+            field.point.x, field.point.y, field.point.z = [float(v) for v in vec]
+        return bp
+
+    def _report_rejections(self):
+        for reason in REJECTION_REASONS:
+            n = self.corrector.rejected[reason]
+            if n > self.reported.get(reason, 0):
+                self.drops.count(reason, REASON_TEXT[reason],
+                                 'info' if reason in ('unknown_id', 'out_of_range') else 'warn')
+                self.drops.counts[reason] = n
+        self.reported = dict(self.corrector.rejected)
+
+    def spin(self):
+        rospy.spin()
+        rospy.loginfo('ar_marker_corrector: published %d frames, accepted %d markers; '
+                      'rejected %s; dropped %s', self.published, self.corrector.accepted,
+                      self.corrector.rejected, self.drops.summary())
+
+
+def main():
+    rospy.init_node('ar_marker_corrector')
+    try:
+        node = CorrectorNode()
+    except (ValueError, IOError, OSError) as err:
+        rospy.logfatal('ar_marker_corrector: %s', err)
+        raise SystemExit(1)
+    node.spin()

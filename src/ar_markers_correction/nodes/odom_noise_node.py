@@ -1,0 +1,126 @@
+"""ROS wrapper of the odometry noise injector (node ``odomNoise``, executable odomNoise.py).
+
+ROS Parameters (defaults in ``config/odom_noise.yaml``)
+------------------------------------------------------
+~sigma_v : float, 0.07
+    Std dev (m/s) of the Gaussian noise added to the forward speed.
+~sigma_w : float, 0.06
+    Std dev (rad/s) of the Gaussian noise added to the yaw rate.
+~seed : int, -1
+    Random seed; -1 draws a fresh one (logged, so the run can be repeated).
+~max_dt : float, 0.1
+    Cap (s) of one integration step; dt comes from the message stamps.
+~frame_id : str, 'odom_noise'
+~child_frame_id : str, 'base_link'
+~start_at_first_odom : bool, True
+    Start the noisy pose at the pose of the first /odom message (after a reset too) instead
+    of the origin: on a Kobuki both are 0; with a simulator or a bag that starts mid-run the
+    noisy odometry and the truth then start together, as in the thesis' figures.
+~reset_jump : float, 1.0
+    A stamp jump backwards larger than this (s) restarts the integration (bag looped); a
+    smaller one is an out-of-order message: dropped and counted.
+
+Subscribers
+-----------
+/odom (nav_msgs/Odometry): the Kobuki's (or the simulator's) odometry, the truth here.
+
+Publishers
+----------
+/diagnostics (diagnostic_msgs/DiagnosticArray), 1 Hz
+    Its counters: messages, resets, capped steps, seed, dropped by reason;
+    WARN while something is being dropped.
+/odomNoise (nav_msgs/Odometry)
+    The noisy twist (covariance diag(σv², -, -, -, -, σw²)) and the pose integrated from it,
+    with the covariance propagated from the injected noise, in ``~frame_id``.
+"""
+import random
+
+import rospy
+from nav_msgs.msg import Odometry
+
+from ar_markers_correction.core.odom_noise import NoisyOdometry, pose_covariance_6x6, twist_covariance_6x6
+from ar_markers_correction.nodes.ros_util import Diagnostics, DropCounter, get_params
+from ar_markers_correction.core.transforms import quaternion_to_yaw, yaw_to_quaternion
+
+DEFAULTS = {
+    'sigma_v': 0.07,
+    'sigma_w': 0.06,
+    'seed': -1,
+    'max_dt': 0.1,
+    'frame_id': 'odom_noise',
+    'child_frame_id': 'base_link',
+    'reset_jump': 1.0,
+    'start_at_first_odom': True,
+}
+
+
+class OdomNoiseNode(object):
+    """All ROS contact of the noise injector; the maths is in :class:`OdomNoiseInjector`."""
+
+    def __init__(self):
+        self.cfg = get_params(DEFAULTS)
+        seed = int(self.cfg['seed'])
+        if seed < 0:
+            seed = random.SystemRandom().randrange(2 ** 31)
+        self.seed = seed
+        self.noisy = NoisyOdometry(self.cfg['sigma_v'], self.cfg['sigma_w'], seed,
+                                   self.cfg['max_dt'], self.cfg['reset_jump'],
+                                   self.cfg['start_at_first_odom'])
+        self.injector = self.noisy.injector
+        self.drops = DropCounter('odomNoise')
+        self.twist_cov = [float(v) for v in twist_covariance_6x6(self.cfg["sigma_v"], self.cfg["sigma_w"])]
+        self.pub = rospy.Publisher('/odomNoise', Odometry, queue_size=50)
+        self.diagnostics = Diagnostics('odomNoise', lambda: {
+            'messages': self.injector.steps, 'resets': self.injector.resets,
+            'capped steps': self.injector.capped, 'seed': self.seed}, self.drops)
+        self.sub = rospy.Subscriber('/odom', Odometry, self.on_odom, queue_size=100)
+        rospy.loginfo('odomNoise: sigma_v %.3f m/s, sigma_w %.3f rad/s, seed %d',
+                      self.cfg['sigma_v'], self.cfg['sigma_w'], seed)
+
+    def on_odom(self, msg):
+        t = msg.header.stamp.to_sec()
+        q = msg.pose.pose.orientation
+        last = self.noisy.injector.last_stamp
+        status, step, pose, cov = self.noisy.process(
+            t, msg.twist.twist.linear.x, msg.twist.twist.angular.z,
+            (msg.pose.pose.position.x, msg.pose.pose.position.y,
+             quaternion_to_yaw((q.x, q.y, q.z, q.w))))
+        if status == 'stale':
+            self.drops.count('stale', '/odom at %.3f s older than the last one (%.3f s): '
+                             'dropped' % (t, last))
+            return
+        if status == 'non_finite':
+            self.drops.count('non_finite', '/odom at %.3f s has a non-finite twist or stamp: '
+                             'dropped' % t)
+            return
+        if status == 'reset':
+            rospy.logwarn('odomNoise: stamps jumped back %.1f s (bag restarted?): integration '
+                          'restarted at the pose of this message', last - t)
+        out = Odometry()
+        out.header.stamp = msg.header.stamp
+        out.header.frame_id = self.cfg['frame_id']
+        out.child_frame_id = self.cfg['child_frame_id']
+        out.pose.pose.position.x, out.pose.pose.position.y = float(pose[0]), float(pose[1])
+        o = out.pose.pose.orientation
+        o.x, o.y, o.z, o.w = yaw_to_quaternion(pose[2])
+        out.pose.covariance = [float(v) for v in pose_covariance_6x6(cov)]
+        out.twist.twist.linear.x = step.v
+        out.twist.twist.angular.z = step.w
+        out.twist.covariance = self.twist_cov
+        self.pub.publish(out)
+
+    def spin(self):
+        rospy.spin()
+        rospy.loginfo('odomNoise: %d messages, %d resets, %d capped steps; dropped: %s',
+                      self.injector.steps, self.injector.resets, self.injector.capped,
+                      self.drops.summary())
+
+
+def main():
+    rospy.init_node('odomNoise')
+    try:
+        node = OdomNoiseNode()
+    except ValueError as err:
+        rospy.logfatal('odomNoise: %s', err)
+        raise SystemExit(1)
+    node.spin()
