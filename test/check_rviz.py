@@ -3,7 +3,7 @@
 
 rviz (started by launch/rviz.launch under a virtual X display) is looked at from outside:
 ``import -window root`` screenshots of the X screen are searched for pixels of the landmark
-colour of ``ekf_node.landmark_markers`` (magenta, 1.0 0.1 0.8).
+colour of ``messages.landmark_markers`` (magenta, 1.0 0.1 0.8).
 
 1. Before anything is published: the 3-D view must be on the screen (its background colour
    fills a large rectangle) and hold no landmark-coloured pixels.
@@ -34,7 +34,7 @@ from geometry_msgs.msg import PoseStamped, TransformStamped
 from nav_msgs.msg import Odometry, Path
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ar_markers_correction.nodes.ekf_node import LANDMARK_COLOR, landmark_markers
+from ar_markers_correction.nodes.messages import LANDMARK_COLOR, landmark_markers
 from ar_markers_correction.msg import BetterPoints, PointArray
 from ar_markers_correction.core.transforms import yaw_to_quaternion
 
@@ -191,7 +191,7 @@ def pixels_far(mask, places, radius):
 # -- the fake scene -------------------------------------------------------------------------
 def landmark_array(stamp, landmarks):
     """/turtlebotEKF/landmarks as ekf_node publishes it: a DELETEALL, then per landmark the
-    markers of ekf_node.landmark_markers."""
+    markers of messages.landmark_markers."""
     clear = Marker()
     clear.header.stamp, clear.header.frame_id = stamp, 'map'
     clear.action = Marker.DELETEALL

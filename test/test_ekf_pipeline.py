@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+from ar_markers_correction.core.outcomes import Status
 from ar_markers_correction.core.pipeline import DEFAULTS, EkfSlamPipeline, merge_params
 from ar_markers_correction.filters import TurtlebotEkfSlam
 from ar_markers_correction.filters.angles import wrap_angle
@@ -86,8 +87,8 @@ def test_slam_beats_dead_reckoning_and_maps_every_landmark():
     for mid, (mean, cov) in lm.items():
         assert np.linalg.norm(mean - LANDMARKS[mid]) < 0.12, (mid, mean)
         assert np.all(np.linalg.eigvalsh(cov) > 0)
-    assert pipe.counters['landmarks_added'] == len(LANDMARKS)
-    assert pipe.counters['updates'] > 100
+    assert pipe.counters()['landmarks_added'] == len(LANDMARKS)
+    assert pipe.counters()['updates'] > 100
 
 
 def test_reported_covariance_is_consistent():
@@ -109,9 +110,8 @@ def test_new_landmark_needs_agreeing_sightings():
     R = np.eye(2) * 1e-4
 
     def frame(t, xy):   # a frame, then the odometry that reaches its stamp
-        assert pipe.on_markers(t, [(16, xy, R)]) == 'queued'
-        pipe.on_odom(t + 0.005, [0, 0, 0])
-        assert pipe.frames_applied == [(t, 'ok')]
+        assert pipe.on_markers(t, [(16, xy, R)]).status is Status.QUEUED
+        assert pipe.on_odom(t + 0.005, [0, 0, 0]).applied == ((t, Status.OK),)
 
     pipe.on_odom(0.0, [0, 0, 0])
     frame(0.01, [1.0, 0.0])
@@ -128,32 +128,33 @@ def test_new_landmark_needs_agreeing_sightings():
 def test_bad_and_out_of_order_input_is_dropped_and_counted():
     pipe = EkfSlamPipeline()
     R = np.eye(2) * 1e-4
-    assert pipe.on_markers(0.0, [(16, [1.0, 0.0], R)]) == 'no_odom'
-    assert pipe.on_odom(1.0, [0.1, 0, 0]) == 'first'
-    assert pipe.on_odom(1.02, [0.1, 0, 0]) == 'ok'
-    assert pipe.on_odom(1.01, [0.1, 0, 0]) == 'stale'
-    assert pipe.on_odom(1.03, [float('nan'), 0, 0]) == 'non_finite'
-    assert pipe.on_odom(1.03, [0.1, 0, float('inf')]) == 'non_finite'
-    assert pipe.on_markers(1.015, [(16, [1.0, float('nan')], R)]) == 'ok'
-    assert pipe.counters['markers_non_finite'] == 1
-    assert pipe.on_markers(1.01, []) == 'stale'
-    assert pipe.on_markers(0.5, []) == 'stale'
-    assert pipe.counters == dict(pipe.counters, odom_stale=1, odom_non_finite=2,
+    assert pipe.on_markers(0.0, [(16, [1.0, 0.0], R)]).status is Status.NO_ODOM
+    assert pipe.on_odom(1.0, [0.1, 0, 0]).status is Status.FIRST
+    assert pipe.on_odom(1.02, [0.1, 0, 0]).status is Status.OK
+    assert pipe.on_odom(1.01, [0.1, 0, 0]).status is Status.STALE
+    assert pipe.on_odom(1.03, [float('nan'), 0, 0]).status is Status.NON_FINITE
+    assert pipe.on_odom(1.03, [0.1, 0, float('inf')]).status is Status.NON_FINITE
+    assert pipe.on_markers(1.015, [(16, [1.0, float('nan')], R)]).status is Status.OK
+    assert pipe.counters()['markers_non_finite'] == 1
+    assert pipe.on_markers(1.01, []).status is Status.STALE
+    assert pipe.on_markers(0.5, []).status is Status.STALE
+    assert pipe.counters() == dict(pipe.counters(), odom_stale=1, odom_non_finite=2,
                                  markers_stale=2, markers_non_finite=1)
     assert np.all(np.isfinite(pipe.slam.get_x())) and np.all(np.isfinite(pipe.slam.get_P()))
     for k in range(3):   # newer than the odometry: they wait for it
-        assert pipe.on_markers(1.025 + 0.001 * k, [(16, [1.0, 0.0], R)]) == 'queued'
+        assert pipe.on_markers(1.025 + 0.001 * k, [(16, [1.0, 0.0], R)]).status is Status.QUEUED
     assert len(pipe.landmarks()) == 0
-    assert pipe.on_odom(1.04, [0.1, 0, 0]) == 'ok'
-    assert [res for _, res in pipe.frames_applied] == ['ok', 'ok', 'ok']
-    assert pipe.on_odom(2.0, [0.1, 0, 0]) == 'ok'
-    assert pipe.on_markers(1.5, []) == 'too_old'
+    res = pipe.on_odom(1.04, [0.1, 0, 0])
+    assert res.status is Status.OK
+    assert [f.status for f in res.applied] == [Status.OK] * 3
+    assert pipe.on_odom(2.0, [0.1, 0, 0]).status is Status.OK
+    assert pipe.on_markers(1.5, []).status is Status.TOO_OLD
     assert len(pipe.landmarks()) == 1
     # a bag restarted: the stamps jump back by more than reset_jump
-    assert pipe.on_odom(0.1, [0.1, 0, 0]) == 'reset'
-    assert pipe.counters['resets'] == 1
+    assert pipe.on_odom(0.1, [0.1, 0, 0]).status is Status.RESET
+    assert pipe.counters()['resets'] == 1
     assert len(pipe.landmarks()) == 0
-    assert pipe.on_odom(0.12, [0.1, 0, 0]) == 'ok'
+    assert pipe.on_odom(0.12, [0.1, 0, 0]).status is Status.OK
 
 
 def test_pose_includes_the_pending_increment():

@@ -11,6 +11,7 @@ import math
 import numpy as np
 import pytest
 
+from ar_markers_correction.core.outcomes import Status
 from ar_markers_correction.core.pipeline import DEFAULTS, EkfSlamPipeline
 
 STILL = [1e-6, 1e-6, 1e-6]
@@ -42,12 +43,12 @@ def test_delay_shifts_the_odometry_time_and_frames_wait_for_it():
     pipe = EkfSlamPipeline({'odom_delay': 0.5, 'odom_twist_hold': 'next', 'max_dt': 2.0,
                             'velocity_R': STILL, 'min_sightings': 1})
     drive(pipe, [10.0, 11.0], [[1.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
-    assert pipe.t_odom == 11.5
+    assert pipe.odom_time() == 11.5
     assert pipe.pose()[0][0] == pytest.approx(1.0, abs=1e-4)
     # a frame at 11.7 s is newer than the shifted odometry: it waits for the next message
-    assert pipe.on_markers(11.7, [(5, [2.0, 0.0], np.eye(2) * 1e-4)]) == 'queued'
-    pipe.on_odom(11.3, [1.0, 0.0, 0.0], (0.0, 0.0, 0.0))       # acts at 11.8 s
-    assert pipe.frames_applied == [(11.7, 'ok')]
+    assert pipe.on_markers(11.7, [(5, [2.0, 0.0], np.eye(2) * 1e-4)]).status is Status.QUEUED
+    res = pipe.on_odom(11.3, [1.0, 0.0, 0.0], (0.0, 0.0, 0.0))       # acts at 11.8 s
+    assert res.applied == ((11.7, Status.OK),)
     # seen 2 m ahead at 11.7 s, where the robot is at 1.2 m (1 m at 11.5 s, then 1 m/s)
     assert pipe.landmarks()[5][0][0] == pytest.approx(3.2, abs=1e-3)
 
@@ -116,22 +117,22 @@ def lost_robot(params):
 
 def test_lost_robot_inflation_recovers_a_frame_the_gate_rejects():
     off = lost_robot({})
-    assert off.counters['gated'] == 2 and off.counters['updates'] == 0
+    assert off.counters()['gated'] == 2 and off.counters()['updates'] == 0
     assert off.slam.x[2] == pytest.approx(0.3)
     on = lost_robot({'lost_robot_inflation': 1.0, 'lost_robot_max_tries': 20})
-    assert on.counters['lost_robot_inflations'] > 0
-    assert on.counters['updates'] >= 1
+    assert on.counters()['lost_robot_inflations'] > 0
+    assert on.counters()['updates'] >= 1
     assert abs(on.slam.x[2]) < 0.1
     assert np.all(np.linalg.eigvalsh(on.slam.get_P()) > -1e-12)
 
 
 def test_lost_robot_inflation_needs_two_landmarks_and_stops_at_the_cap():
     one = lost_robot({'lost_robot_inflation': 1.0, 'lost_robot_min_markers': 3})
-    assert one.counters['lost_robot_inflations'] == 0
+    assert one.counters()['lost_robot_inflations'] == 0
     capped = lost_robot({'lost_robot_inflation': 1.0, 'lost_robot_max_tries': 50,
                          'lost_robot_max_sigma': [2.0, 0.02]})
     assert math.sqrt(capped.slam.get_P()[2, 2]) <= 0.02
-    assert capped.counters['lost_robot_inflations'] <= 2
+    assert capped.counters()['lost_robot_inflations'] <= 2
 
 
 @pytest.mark.parametrize('key, value', [('odom_twist_hold', 'later'),

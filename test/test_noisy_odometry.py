@@ -3,6 +3,7 @@ import math
 
 import numpy as np
 
+from ar_markers_correction.core.outcomes import Status
 from ar_markers_correction.core.odom_noise import NoisyOdometry, OdomNoiseInjector
 
 
@@ -31,10 +32,10 @@ def test_origin_when_start_at_first_odom_is_off():
 
 def test_out_of_order_is_stale_and_a_big_jump_restarts():
     noisy = NoisyOdometry(seed=2, reset_jump=1.0)
-    assert noisy.process(10.0, 0.1, 0.0, (0, 0, 0))[0] == 'ok'
-    assert noisy.process(10.02, 0.1, 0.0, (0, 0, 0))[0] == 'ok'
-    assert noisy.process(10.01, 0.1, 0.0, (0, 0, 0))[0] == 'stale'
-    assert noisy.process(10.04, float('nan'), 0.0, (0, 0, 0))[0] == 'non_finite'
+    assert noisy.process(10.0, 0.1, 0.0, (0, 0, 0))[0] is Status.OK
+    assert noisy.process(10.02, 0.1, 0.0, (0, 0, 0))[0] is Status.OK
+    assert noisy.process(10.01, 0.1, 0.0, (0, 0, 0))[0] is Status.STALE
+    assert noisy.process(10.04, float('nan'), 0.0, (0, 0, 0))[0] is Status.NON_FINITE
     status, step, pose, _ = noisy.process(2.0, 0.1, 0.0, (3.0, 4.0, 0.0))
     assert status == 'reset' and step.dt == 0.0
     assert np.allclose(pose, [3.0, 4.0, 0.0])   # restarted at the new message's pose

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from ar_markers_correction.core.odom_noise import (OdomNoiseInjector, motion_jacobians,
-                                                   motion_model, pose_covariance_6x6,
-                                                   propagate_covariance, twist_covariance_6x6,
-                                                   wrap_angle, yaw_to_quaternion)
+                                                   motion_model, propagate_covariance,
+                                                   twist_covariance)
+from ar_markers_correction.core.transforms import planar_covariance_6x6
 
 
 def run(inj, stamps, v, w):
@@ -188,18 +188,11 @@ def test_covariance_matches_monte_carlo():
     np.testing.assert_allclose(_correlation(P_inj), _correlation(P_mc), atol=0.05)
 
 
-def test_ros_helpers():
+def test_ros_covariances():
     P = np.arange(9.0).reshape(3, 3)
-    c = pose_covariance_6x6(P).reshape(6, 6)
+    c = np.reshape(planar_covariance_6x6(P, 0.0), (6, 6))
     assert c[0, 0] == 0 and c[0, 1] == 1 and c[0, 5] == 2 and c[5, 5] == 8 and c[1, 5] == 5
     assert c[2, 2] == 0 and c.shape == (6, 6)
-    t = twist_covariance_6x6(0.07, 0.06).reshape(6, 6)
+    t = np.reshape(planar_covariance_6x6(twist_covariance(0.07, 0.06), 0.0), (6, 6))
     assert t[0, 0] == pytest.approx(0.0049) and t[5, 5] == pytest.approx(0.0036)
-    qx, qy, qz, qw = yaw_to_quaternion(math.pi / 2)
-    assert (qx, qy) == (0.0, 0.0) and qz == pytest.approx(math.sqrt(0.5)) == qw
-
-
-@pytest.mark.parametrize('a, expected', [(0.0, 0.0), (math.pi, math.pi), (-math.pi, math.pi),
-                                         (3 * math.pi / 2, -math.pi / 2), (7.0, 7.0 - 2 * math.pi)])
-def test_wrap_angle(a, expected):
-    assert wrap_angle(a) == pytest.approx(expected, abs=1e-12)
+    assert np.count_nonzero(t) == 2

@@ -21,12 +21,16 @@ import pytest
 
 from ar_markers_correction.datasets import bundled
 from ar_markers_correction.sim import simulator
+from ar_markers_correction.sim.world import load_world
+from ar_markers_correction.core.outcomes import Status
 from ar_markers_correction.core.pipeline import EkfSlamPipeline
 from ar_markers_correction.filters.gating import chi2_threshold
-from ar_markers_correction.evaluation.metrics import interpolate_poses, nees
+from ar_markers_correction.evaluation.association import interpolate_poses
+from ar_markers_correction.evaluation.consistency import nees
 from ar_markers_correction.core.pipeline_runner import PipelineRunner, feed, sim_events
+from ar_markers_correction.core.history import RunHistory
 from ar_markers_correction.core.smoother import (HUBER_K, INCREMENT_JITTER, VAGUE_LANDMARK_SIGMA,
-                                                 BlockTridiagonal, Problem, RunHistory,
+                                                 BlockTridiagonal, Problem,
                                                  build_problem, key_times, normal_equations,
                                                  odometry_residuals, sighting_residuals, solve,
                                                  solve_linear, total_cost)
@@ -614,7 +618,7 @@ def test_build_problem_refuses_an_empty_history_and_smooth_needs_history():
     with pytest.raises(ValueError):
         build_problem(RunHistory(np.zeros(3), np.eye(3)), ToyIntegrator, toy_integrate)
     pipe = EkfSlamPipeline()
-    assert pipe.history is None
+    assert not pipe.recorder.enabled and pipe.history_length() == 0
     pipe.on_odom(0.0, [0.1, 0.0, 0.0])
     pipe.on_odom(0.02, [0.1, 0.0, 0.0])
     with pytest.raises(RuntimeError):
@@ -720,7 +724,7 @@ SEEDS = (0, 1, 2)
 
 def simulated_run(k, history):
     run = dict((r['name'], r) for r in bundled.RUNS)[WORLD]
-    w = simulator.load_world(os.path.join(ROOT, run['world']))
+    w = load_world(os.path.join(ROOT, run['world']))
     _, calibration, correction = bundled.variants(run)[0]
     sim = simulator.simulate(w, seed=100 + k, laps=1)
     runner = PipelineRunner(seed=200 + k, correction=correction, accepted_ids=w.accepted_ids,
@@ -737,7 +741,7 @@ def simulated_run(k, history):
     res['sim'] = sim
     res['ekf'] = runner.ekf
     res['landmarks'] = runner.ekf.landmarks()
-    res['counters'] = dict(runner.ekf.counters)
+    res['counters'] = dict(runner.ekf.counters())
     return res
 
 
@@ -754,7 +758,7 @@ def runs():
 def test_history_does_not_change_the_filter(runs):
     plain = simulated_run(SEEDS[0], False)
     rec = runs[0]
-    assert plain['ekf'].history is None and len(rec['ekf'].history) > 0
+    assert plain['ekf'].history_length() == 0 and rec['ekf'].history_length() > 0
     for key in ('t', 'pose', 'cov', 'truth'):
         np.testing.assert_array_equal(plain[key], rec[key])
     assert plain['counters'] == rec['counters']
@@ -825,7 +829,7 @@ def test_smoothing_on_a_prior_map_and_after_a_reset(runs):
     first = runs[0]
     prior = first['ekf'].map_entries()
     run = dict((r['name'], r) for r in bundled.RUNS)[WORLD]
-    w = simulator.load_world(os.path.join(ROOT, run['world']))
+    w = load_world(os.path.join(ROOT, run['world']))
     _, calibration, correction = bundled.variants(run)[0]
     sim = simulator.simulate(w, seed=150, laps=1)
     runner = PipelineRunner(seed=250, correction=correction, accepted_ids=w.accepted_ids,
@@ -848,12 +852,12 @@ def test_smoothing_on_a_prior_map_and_after_a_reset(runs):
     ate_s = np.sqrt(np.mean(np.sum((sp[:, :2] - truth[:, :2]) ** 2, axis=1)))
     assert ate_s < ate_ekf, (ate_s, ate_ekf)
     # a jump back by 10 s: the filter resets and so does its history
-    n_before = len(runner.ekf.history)
+    n_before = runner.ekf.history_length()
     t_new = float(t[-1]) - 10.0
     for k in range(50):
         runner.odom(t_new + 0.02 * k, 0.1, 0.0, (0.0, 0.0, 0.0))
-    assert runner.ekf.counters['resets'] == 1
-    h = runner.ekf.history
+    assert runner.ekf.counters()['resets'] == 1
+    h = runner.ekf.recorder.history
     assert len(h) == 49 < n_before and h.t0 == pytest.approx(t_new)
     sm2 = runner.ekf.smooth()
     assert sm2.key_t[0] == pytest.approx(t_new) and sm2.key_t[-1] == pytest.approx(t_new + 0.98)
@@ -863,16 +867,16 @@ def test_a_frame_before_the_first_odometry_is_smoothed_at_the_first_key():
     """The EKF applies a frame stamped up to max_marker_age before its first odometry at the
     initial pose; the smoother keeps its sightings (at the first key) instead of losing them."""
     pipe = EkfSlamPipeline({'min_sightings': 1}, history=True)
-    assert pipe.on_odom(10.0, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]) == 'first'
+    assert pipe.on_odom(10.0, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]).status is Status.FIRST
     cov = np.eye(2) * 1e-4
-    assert pipe.on_markers(9.9, [(7, [1.0, 0.0], cov)]) == 'ok'
+    assert pipe.on_markers(9.9, [(7, [1.0, 0.0], cov)]).status is Status.OK
     t = 10.0
     for k in range(40):
         t += 0.02
         pipe.on_odom(t, [0.1, 0.0, 0.0], None)
         if k % 10 == 9:
-            assert pipe.on_markers(t, [(7, [1.0 - 0.1 * (t - 10.0), 0.0], cov)]) == 'ok'
-    assert len(pipe.history.frames) == 5 and pipe.history.frames[0][0] == 9.9
+            assert pipe.on_markers(t, [(7, [1.0 - 0.1 * (t - 10.0), 0.0], cov)]).status is Status.OK
+    assert len(pipe.recorder.history.frames) == 5 and pipe.recorder.history.frames[0][0] == 9.9
     sm = pipe.smooth()
     assert sm.stats['sightings'] == 5 and sm.observations == {7: 5}
     assert sm.key_t[0] == 10.0

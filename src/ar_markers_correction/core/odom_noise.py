@@ -15,7 +15,7 @@ message (stamp t_k, true forward speed v_k, true yaw rate w_k) it
 
        x_{k+1}   = x_k + v~_k cos(yaw_k) dt_k
        y_{k+1}   = y_k + v~_k sin(yaw_k) dt_k
-       yaw_{k+1} = wrap(yaw_k + w~_k dt_k)                 wrap to (-pi, pi]
+       yaw_{k+1} = wrap(yaw_k + w~_k dt_k)                 wrap to [-pi, pi)
 
    with ``dt_k = min(t_k - t_{k-1}, max_dt)`` from the message stamps (the
    thesis used the wall clock) and dt = 0 on the first message;
@@ -50,9 +50,12 @@ import numbers
 
 import numpy as np
 
-__all__ = ['OdomNoiseInjector', 'OdomNoiseStep', 'wrap_angle', 'motion_model',
-           'motion_jacobians', 'propagate_covariance', 'pose_covariance_6x6',
-           'twist_covariance_6x6', 'yaw_to_quaternion',
+from ar_markers_correction.core.options import OptionTable, option
+from ar_markers_correction.core.outcomes import Status
+from ar_markers_correction.filters.angles import wrap_angle
+
+__all__ = ['OdomNoiseInjector', 'OdomNoiseStep', 'motion_model', 'motion_jacobians',
+           'propagate_covariance', 'twist_covariance',
            'DEFAULT_SIGMA_V', 'DEFAULT_SIGMA_W', 'DEFAULT_MAX_DT']
 
 #: Standard deviation of the noise added to the forward speed (m/s).
@@ -62,14 +65,25 @@ DEFAULT_SIGMA_W = 0.06
 #: Longest integration step (s).
 DEFAULT_MAX_DT = 0.1
 
+#: The injector's options (the ``odomNoise`` node reads each as a ROS parameter).
+OPTIONS = OptionTable('noise injector', [
+    option('sigma_v', DEFAULT_SIGMA_V, 'm/s, std dev of the noise added to the forward speed (SPEC)',
+           group='noise injector'),
+    option('sigma_w', DEFAULT_SIGMA_W, 'rad/s, std dev of the noise added to the yaw rate (SPEC)',
+           group='noise injector'),
+    option('seed', -1, 'random seed; -1 = a fresh one at every start (logged)',
+           group='noise injector'),
+    option('max_dt', DEFAULT_MAX_DT, 's, cap of one integration step (SPEC)',
+           group='noise injector'),
+    option('reset_jump', 1.0, 's, a larger jump back in stamps restarts the integration',
+           group='noise injector'),
+    option('start_at_first_odom', True,
+           'start the noisy pose at the first /odom pose (0 on a Kobuki)', group='noise injector'),
+])
+
 
 def _is_number(value):
     return isinstance(value, numbers.Real) and not isinstance(value, bool)
-
-
-def wrap_angle(ang):
-    """Wrap an angle (rad) to (-pi, pi] (the thesis' ``wrap_angle``)."""
-    return ang + (2.0 * math.pi * math.floor((math.pi - ang) / (2.0 * math.pi)))
 
 
 def motion_model(pose, v, w, dt):
@@ -122,30 +136,10 @@ def propagate_covariance(P, pose, v, w, dt, sigma_v, sigma_w):
     return 0.5 * (P + P.T)
 
 
-def pose_covariance_6x6(P):
-    """3x3 (x, y, yaw) covariance as the row-major 36 values of a ROS pose covariance.
-
-    ``geometry_msgs/PoseWithCovariance`` orders (x, y, z, rot x, rot y, rot z);
-    x, y, yaw go to indices 0, 1, 5.  z, roll and pitch get 0.
-    """
-    P = np.asarray(P, dtype=float)
-    out = np.zeros((6, 6))
-    idx = [0, 1, 5]
-    out[np.ix_(idx, idx)] = P
-    return out.ravel()
-
-
-def twist_covariance_6x6(sigma_v, sigma_w):
-    """The injected noise as the 36 values of a ROS twist covariance (vx, wz)."""
-    out = np.zeros((6, 6))
-    out[0, 0] = sigma_v ** 2
-    out[5, 5] = sigma_w ** 2
-    return out.ravel()
-
-
-def yaw_to_quaternion(yaw):
-    """(x, y, z, w) quaternion of a rotation by ``yaw`` (rad) about z."""
-    return 0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0)
+def twist_covariance(sigma_v, sigma_w):
+    """The injected noise as a (3, 3) covariance of ``(vx, vy, w)``: ``diag(σv², 0, σw²)``
+    (``transforms.planar_covariance_6x6`` makes the ROS twist covariance of it)."""
+    return np.diag([sigma_v ** 2, 0.0, sigma_w ** 2])
 
 
 _OdomNoiseStep = collections.namedtuple('OdomNoiseStep', [
@@ -321,16 +315,17 @@ class NoisyOdometry(object):
     offline runner behave the same:
 
     * a stamp older than the last one by at most ``reset_jump`` seconds is an out-of-order
-      message: dropped (``'stale'``); older by more is a restart (bag looped): the
-      integration restarts (``'reset'``);
-    * non-finite input is dropped (``'non_finite'``);
+      message: dropped (``Status.STALE``); older by more is a restart (bag looped): the
+      integration restarts (``Status.RESET``);
+    * non-finite input is dropped (``Status.NON_FINITE``);
     * with ``start_at_first_odom`` the noisy pose starts at the pose of the first message
       (and of the first after a restart) instead of the origin: the published pose is
       ``origin ⊕ integrated`` and its covariance ``J P Jᵀ`` with ``J`` the rotation of the
       origin's yaw (the origin itself is known exactly).
 
     ``process(stamp, v, w, pose)`` returns ``(status, step, pose, covariance)`` with status
-    'ok', 'reset', 'stale' or 'non_finite' (then the other three are None).
+    an :class:`outcomes.Status`: OK, RESET, STALE or NON_FINITE (then the other three are
+    None).
     """
 
     def __init__(self, sigma_v=DEFAULT_SIGMA_V, sigma_w=DEFAULT_SIGMA_W, seed=None,
@@ -343,10 +338,10 @@ class NoisyOdometry(object):
     def process(self, stamp, v, w, pose=(0.0, 0.0, 0.0)):
         last = self.injector.last_stamp
         if last is not None and stamp < last and last - stamp <= self.reset_jump:
-            return 'stale', None, None, None
+            return Status.STALE, None, None, None
         step = self.injector.step(stamp, v, w)
         if step is None:
-            return 'non_finite', None, None, None
+            return Status.NON_FINITE, None, None, None
         if self.origin is None or step.reset:
             self.origin = (np.array(pose, dtype=float) if self.start_at_first_odom
                            else np.zeros(3))
@@ -355,4 +350,5 @@ class NoisyOdometry(object):
                         self.origin[1] + s * step.x + c * step.y,
                         wrap_angle(self.origin[2] + step.yaw)])
         J = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        return ('reset' if step.reset else 'ok'), step, out, J.dot(step.covariance).dot(J.T)
+        return (Status.RESET if step.reset else Status.OK), step, out, \
+            J.dot(step.covariance).dot(J.T)

@@ -14,9 +14,10 @@ import math
 
 import numpy as np
 
-from ar_markers_correction.core.calibration import CalibrationModel
+from ar_markers_correction.core.calibration_model import CalibrationModel
 from ar_markers_correction.core.corrector import DEFAULT_ACCEPTED_IDS, MarkerCorrector, transform_marker
 from ar_markers_correction.core.pipeline import EkfSlamPipeline
+from ar_markers_correction.core import odom_noise
 from ar_markers_correction.core.odom_noise import NoisyOdometry
 from ar_markers_correction.core.transforms import rpy_matrix
 
@@ -24,8 +25,8 @@ from ar_markers_correction.core.transforms import rpy_matrix
 #: x y z yaw pitch roll).
 MOUNT_DEFAULTS = {'cam_x': 0.10, 'cam_y': 0.0, 'cam_z': 0.20, 'cam_yaw': -math.pi / 2,
                   'cam_pitch': 0.0, 'cam_roll': -math.pi / 2}
-NOISE_DEFAULTS = {'sigma_v': 0.07, 'sigma_w': 0.06, 'max_dt': 0.1, 'reset_jump': 1.0,
-                  'start_at_first_odom': True}
+#: The odomNoise options the runner takes (its seed is an argument of its own).
+NOISE_DEFAULTS = dict((k, v) for k, v in odom_noise.OPTIONS.defaults().items() if k != 'seed')
 
 
 def mount_transform(args=None):
@@ -79,7 +80,8 @@ class PipelineRunner(object):
         self.ekf = EkfSlamPipeline(ekf_params, filter_classes, history=history)
 
     def odom(self, stamp, v, w, pose):
-        """One /odom message: returns ``(noisy, ekf_status)``.
+        """One /odom message: returns ``(noisy, ekf_result)`` (an :class:`outcomes.OdomResult`,
+        or the noise node's status when it dropped the message).
 
         ``noisy`` is None (message dropped by the noise node) or ``(pose (3,), cov (3, 3),
         v, w)``, what /odomNoise carries; without noise, the input itself with a zero cov.
@@ -103,7 +105,8 @@ class PipelineRunner(object):
         return out
 
     def frame(self, stamp, corrected):
-        """One /correctedPosition message (non-empty) into the EKF: its status."""
+        """One /correctedPosition message (non-empty) into the EKF: its
+        :class:`outcomes.FrameResult`."""
         markers = [(m.id, m.position[:2], np.diag(np.asarray(m.deviation[:2]) ** 2))
                    for m in corrected]
         return self.ekf.on_markers(stamp, markers)
@@ -139,8 +142,8 @@ def feed(runner, events):
     for ev in events:
         if ev[0] == 'odom':
             _, t, (v, w), pose = ev
-            noisy, status = runner.odom(t, v, w, pose)
-            if noisy is not None and status in ('ok', 'first', 'reset'):
+            noisy, result = runner.odom(t, v, w, pose)
+            if noisy is not None and result.status.used:
                 yield t, pose, noisy
         else:
             corrected = runner.correct(ev[2])
@@ -169,5 +172,5 @@ def run_simulation(sim, **kwargs):
         out['truth'].append(pose)
     res = dict((k, np.array(v)) for k, v in out.items())
     res['landmarks'] = runner.ekf.landmarks()
-    res['counters'] = dict(runner.ekf.counters)
+    res['counters'] = dict(runner.ekf.counters())
     return res

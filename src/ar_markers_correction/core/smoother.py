@@ -78,63 +78,6 @@ INCREMENT_JITTER = 1e-9   # added to each increment covariance (a zero-length in
 COVARIANCE_JITTER = 1e-12  # floor of the prior and sighting variances before inverting them
 
 
-class RunHistory(object):
-    """What the EKF consumed, for :func:`build_problem`.
-
-    Parameters
-    ----------
-    pose0 : array (3,)
-        The filter's initial pose.
-    cov0 : array (3, 3)
-        Its covariance (the prior of the first key).
-    prior_landmarks : dict, optional
-        ``{id: (mean (2,), cov (2, 2))}`` of a prior map.
-    """
-
-    def __init__(self, pose0, cov0, prior_landmarks=None):
-        self.pose0 = np.asarray(pose0, dtype=float).reshape(3).copy()
-        self.cov0 = np.asarray(cov0, dtype=float).reshape(3, 3).copy()
-        self.prior_landmarks = OrderedDict(
-            (int(k), (np.asarray(m, dtype=float).reshape(2), np.asarray(c, dtype=float)
-                      .reshape(2, 2))) for k, (m, c) in (prior_landmarks or {}).items())
-        self.t0 = None
-        self.pieces = []      # (start, end, twist (3,), extra): contiguous, in time order
-        self.frames = []      # (stamp, [(id, y (2,), R (2, 2))], filtered pose (3,))
-
-    def add_piece(self, start, end, twist, extra=None):
-        """One integrated odometry piece (the pipeline's ``_integrate``)."""
-        if self.t0 is None:
-            self.t0 = float(start)
-        self.pieces.append((float(start), float(end), np.asarray(twist, dtype=float).copy(),
-                            extra))
-
-    def add_frame(self, stamp, sightings, filtered_pose, inflation=None):
-        """One applied marker frame: its sightings ``(id, y, R)``, the pose after it and the
-        covariance the EKF added to its robot block there (``lost_robot_inflation``, (3, 3)
-        in the map frame; None = none)."""
-        infl = None if inflation is None or not np.any(inflation) else \
-            np.asarray(inflation, dtype=float).reshape(3, 3).copy()
-        self.frames.append((float(stamp), [(int(i), np.asarray(y, dtype=float).reshape(2),
-                                            np.asarray(R, dtype=float).reshape(2, 2))
-                                           for i, y, R in sightings],
-                            np.asarray(filtered_pose, dtype=float).reshape(3).copy(), infl))
-
-    def snapshot(self):
-        """A copy that later :meth:`add_piece` / :meth:`add_frame` calls do not change."""
-        out = RunHistory(self.pose0, self.cov0, self.prior_landmarks)
-        out.t0 = self.t0
-        out.pieces = list(self.pieces)
-        out.frames = list(self.frames)
-        return out
-
-    @property
-    def t_end(self):
-        return self.pieces[-1][1] if self.pieces else self.t0
-
-    def __len__(self):
-        return len(self.pieces)
-
-
 class Problem(object):
     """The smoothing problem of one run (see the module docstring); plain arrays."""
 
@@ -193,7 +136,7 @@ def key_times(t0, t_end, frame_times, spacing, boundaries=None):
 
 def build_problem(history, new_integrator, integrate_piece, landmarks=None,
                   key_spacing=1.0, inflations=False):
-    """The :class:`Problem` of a :class:`RunHistory`.
+    """The :class:`Problem` of a :class:`history.RunHistory`.
 
     Parameters
     ----------
@@ -207,8 +150,8 @@ def build_problem(history, new_integrator, integrate_piece, landmarks=None,
     key_spacing : float
         s, the longest interval between two keys.
     inflations : bool
-        Add the EKF's lost-robot inflations to the odometry factors (see the module
-        docstring: off by default, measured).
+        Add the EKF's lost-robot inflations to the odometry factors (off by default,
+        ``docs/decisions.md``).
     """
     if not history.pieces:
         raise ValueError('the run history is empty: nothing to smooth')
@@ -216,17 +159,35 @@ def build_problem(history, new_integrator, integrate_piece, landmarks=None,
     # a frame stamped before the first odometry was applied at the initial pose: at t0
     frames = [(max(f[0], history.t0),) + tuple(f[1:]) for f in history.frames
               if f[0] <= history.t_end]
-    frame_keys = set(f[0] for f in frames) | {history.t0}
     keys = key_times(history.t0, history.t_end, [f[0] for f in frames], key_spacing,
                      [p[1] for p in history.pieces])
+    frame_keys = set(f[0] for f in frames) | {history.t0}
+    pb.key_t = keys
+    pb.inc, inc_cov, pb.samples = _increments(history, keys, frame_keys, new_integrator,
+                                              integrate_piece)
+    pb.init_pose = _initial_poses(keys, frames, pb.inc, history.pose0)
+    pb.prior_pose = history.pose0.copy()
+    pb.prior_info = _information(history.cov0)
+    if inflations:
+        _add_inflations(inc_cov, keys, frames, pb.init_pose)
+    cov = 0.5 * (inc_cov + np.transpose(inc_cov, (0, 2, 1))) + np.eye(3) * INCREMENT_JITTER
+    pb.inc_info = np.linalg.inv(cov)
+    _add_landmarks_and_sightings(pb, history, frames, landmarks or {})
+    return pb
+
+
+def _increments(history, keys, frame_keys, new_integrator, integrate_piece):
+    """The odometry between consecutive keys, integrated as the EKF did: ``inc`` (K-1, 3),
+    its covariance (K-1, 3, 3) and the samples at every piece end (the EKF's pose times,
+    each as key ⊕ integrated since): ``(t, key, increment, cov)``."""
     K = len(keys)
     inc = np.zeros((K - 1, 3))
     inc_cov = np.zeros((K - 1, 3, 3))
     k = 0
     integ = new_integrator()
-    # samples: the EKF's pose times (every piece end, and t0), each as key ⊕ integrated since
     samples_t, samples_k = [history.t0], [0]
-    samples_d, samples_c = [np.array(integ.get_x(), dtype=float)], [np.array(integ.get_P(), dtype=float)]
+    samples_d = [np.array(integ.get_x(), dtype=float)]
+    samples_c = [np.array(integ.get_P(), dtype=float)]
     for a, b, v, extra in history.pieces:
         start = a
         while k < K - 1 and keys[k + 1] <= b:
@@ -249,42 +210,56 @@ def build_problem(history, new_integrator, integrate_piece, landmarks=None,
         samples_c.append(np.array(integ.get_P(), dtype=float))
     if k != K - 1:
         raise RuntimeError('keys beyond the recorded odometry (%d of %d)' % (k, K - 1))
-    pb.key_t = keys
-    pb.inc = inc
-    pb.samples = (np.array(samples_t), np.array(samples_k, dtype=int), np.array(samples_d),
-                  np.array(samples_c))
+    samples = (np.array(samples_t), np.array(samples_k, dtype=int), np.array(samples_d),
+               np.array(samples_c))
+    return inc, inc_cov, samples
 
-    # initial key poses: the filter's pose after each frame, odometry in between
+
+def _initial_poses(keys, frames, inc, pose0):
+    """Initial key poses (K, 3): the filter's pose after each frame, odometry in between."""
     filtered = dict((f[0], f[2]) for f in frames)
-    init = np.zeros((K, 3))
-    init[0] = filtered.get(keys[0], history.pose0)
-    for i in range(1, K):
+    init = np.zeros((len(keys), 3))
+    init[0] = filtered.get(keys[0], pose0)
+    for i in range(1, len(keys)):
         init[i] = filtered.get(keys[i], _compose(init[i - 1], inc[i - 1]))
-    pb.init_pose = init
-    pb.prior_pose = history.pose0.copy()
-    pb.prior_info = _information(history.cov0)
-    # the EKF's lost-robot inflations: extra noise on the pose at that frame, i.e. on the
-    # odometry factor into it (moved into the factor's frame, the previous key's)
+    return init
+
+
+def _add_inflations(inc_cov, keys, frames, init):
+    """The EKF's lost-robot inflations as extra noise on the pose at that frame, i.e. on the
+    odometry factor into it (moved into the factor's frame, the previous key's); in place."""
     key_pos = dict((t, i) for i, t in enumerate(keys))
     for f in frames:
         k = key_pos[f[0]]
-        if inflations and f[3] is not None and k > 0:
+        if f[3] is not None and k > 0:
             c, sn = math.cos(init[k - 1][2]), math.sin(init[k - 1][2])
             T = np.array([[c, sn, 0.0], [-sn, c, 0.0], [0.0, 0.0, 1.0]])
             inc_cov[k - 1] = inc_cov[k - 1] + T.dot(f[3]).dot(T.T)
-    cov = 0.5 * (inc_cov + np.transpose(inc_cov, (0, 2, 1))) + np.eye(3) * INCREMENT_JITTER
-    pb.inc_info = np.linalg.inv(cov)
 
-    # sightings and landmarks
-    key_index = dict((t, i) for i, t in enumerate(keys))
+
+def _add_landmarks_and_sightings(pb, history, frames, landmarks):
+    """Landmarks (a prior-map entry, the EKF's final estimate or the first sighting as the
+    initial value; ids seen once and not in the EKF's map are left out) and sightings."""
+    key_index = dict((t, i) for i, t in enumerate(pb.key_t))
     sightings = [(key_index[f[0]], i, y, R) for f in frames for i, y, R in f[1]]
     counts = {}
     for _, i, _, _ in sightings:
         counts[i] = counts.get(i, 0) + 1
-    landmarks = landmarks or {}
     ids = sorted(set(history.prior_landmarks) | set(i for i, n in counts.items()
                                                     if n >= 2 or i in landmarks))
     index = dict((i, j) for j, i in enumerate(ids))
+    _landmark_priors(pb, history, ids, index, landmarks, sightings)
+    used = [s for s in sightings if s[1] in index]
+    pb.s_key = np.array([s[0] for s in used], dtype=int)
+    pb.s_lm = np.array([index[s[1]] for s in used], dtype=int)
+    pb.s_y = np.array([s[2] for s in used]).reshape(-1, 2)
+    pb.s_R = np.array([0.5 * (s[3] + s[3].T) for s in used]).reshape(-1, 2, 2)
+    pb.s_info = np.array([_information(R) for R in pb.s_R]).reshape(-1, 2, 2)
+
+
+def _landmark_priors(pb, history, ids, index, landmarks, sightings):
+    """``pb.lm_ids``, ``init_lm``, ``lm_prior``, ``lm_prior_info``: a prior-map landmark keeps
+    its prior, every other one gets the vague prior at its initial value."""
     M = len(ids)
     pb.lm_ids = ids
     pb.init_lm = np.zeros((M, 2))
@@ -303,18 +278,11 @@ def build_problem(history, new_integrator, integrate_piece, landmarks=None,
             have.add(int(mid))
     for kk, mid, y, _ in sightings:
         if mid in index and mid not in have:
-            pb.init_lm[index[mid]] = _compose(init[kk], [y[0], y[1], 0.0])[:2]
+            pb.init_lm[index[mid]] = _compose(pb.init_pose[kk], [y[0], y[1], 0.0])[:2]
             have.add(mid)
     for mid in ids:
         if mid not in history.prior_landmarks:
             pb.lm_prior[index[mid]] = pb.init_lm[index[mid]]
-    used = [s for s in sightings if s[1] in index]
-    pb.s_key = np.array([s[0] for s in used], dtype=int)
-    pb.s_lm = np.array([index[s[1]] for s in used], dtype=int)
-    pb.s_y = np.array([s[2] for s in used]).reshape(-1, 2)
-    pb.s_R = np.array([0.5 * (s[3] + s[3].T) for s in used]).reshape(-1, 2, 2)
-    pb.s_info = np.array([_information(R) for R in pb.s_R]).reshape(-1, 2, 2)
-    return pb
 
 
 def _information(cov):

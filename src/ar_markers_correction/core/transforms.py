@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from ar_markers_correction.filters.angles import wrap_angle
+from ar_markers_correction.filters.gating import chi2_threshold
 
 
 def quaternion_to_matrix(q):
@@ -73,3 +74,39 @@ def rpy_matrix(roll, pitch, yaw):
     return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
                      [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
                      [-sp, cp * sr, cp * cr]])
+
+
+def rot2(theta):
+    """The 2-D rotation matrix (2, 2) of ``theta`` radians (counter-clockwise)."""
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([[c, -s], [s, c]])
+
+
+def se2_transform_point(pose, xy):
+    """A point ``xy`` (2,) of the frame of the SE(2) ``pose`` in the parent frame:
+    ``p + Rot(ψ) xy`` (array (2,)), the position part of ``pose ⊕ (xy, 0)``."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    return np.array([pose[0] + c * xy[0] - s * xy[1], pose[1] + s * xy[0] + c * xy[1]])
+
+
+def planar_covariance_6x6(cov3, fixed_variance=1e-9):
+    """Row-major 6×6 covariance of ``(x, y, z, roll, pitch, yaw)`` (list of 36 floats, the
+    layout of geometry_msgs' PoseWithCovariance / TwistWithCovariance) from a (3, 3)
+    covariance of ``(x, y, yaw)``: indices 0, 1, 5; ``z``, roll and pitch, fixed by the planar
+    model, get ``fixed_variance`` (0 for a covariance that has no such entries)."""
+    out = np.zeros((6, 6))
+    idx = [0, 1, 5]
+    out[np.ix_(idx, idx)] = np.asarray(cov3, dtype=float)
+    out[2, 2] = out[3, 3] = out[4, 4] = fixed_variance
+    return [float(v) for v in out.reshape(-1)]
+
+
+def ellipse_points(mean, cov, probability=0.95, n=36):
+    """Points (n+1, 2) of the ``probability`` confidence ellipse of a 2-D Gaussian
+    ``N(mean, cov)`` (closed: the last point is the first)."""
+    k = math.sqrt(chi2_threshold(probability, 2))
+    vals, vecs = np.linalg.eigh(0.5 * (cov + cov.T))
+    vals = np.maximum(vals, 0.0)
+    t = np.linspace(0.0, 2.0 * math.pi, n + 1)
+    circle = np.vstack([np.cos(t), np.sin(t)])
+    return (vecs.dot(np.diag(k * np.sqrt(vals))).dot(circle)).T + np.asarray(mean)[None, :]

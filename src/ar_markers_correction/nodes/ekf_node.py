@@ -25,24 +25,21 @@ ROS Parameters (defaults in ``config/ekf.yaml``)
     error and the node starts with an empty map.
 ~smoother : bool, False
     Record the run (``EkfSlamPipeline(history=True)``) so that it can be smoothed: the whole
-    trajectory and map re-estimated from all the data (:mod:`smoother`; on the MRCLAM data it
-    halves the EKF's trajectory error). Memory grows with the run (measured: ~270 bytes per
-    odometry message, ~600 per marker frame + ~300 per sighting: ~110 MB an hour at 50 Hz
-    odometry and 15 Hz frames of two markers); the EKF's own outputs do not change.
+    trajectory and map re-estimated from all the data (:mod:`smoother`). Memory grows with
+    the run (``docs/decisions.md`` "Smoothing a run"); the EKF's own outputs do not change.
 ~smoother_period : float, 0.0
     With ``~smoother``: seconds between two automatic smoothings (in a background thread;
     0 = only on request, see the ``~smooth`` service). Each smoothing solves the whole run
-    again: measured ~0.5 s of one core per minute of a 15 Hz TurtleBot run (150 s: 1.3 s),
-    ~6 s for a 15-minute MRCLAM run; its memory peak grows with keys × landmarks
-    (~0.4 GB for an hour at 15 Hz with 30 landmarks).
+    again (its time and memory: ``docs/decisions.md`` "Smoothing a run").
 ~smoother_key_spacing : float, 1.0
     Seconds, the longest interval between two key poses of the smoother (keys sit on
     odometry stamps: a single odometry interval longer than this is not split).
 ~filter_file : str, ''
     A Python file defining ``TurtlebotVelocityEkf``, ``VelocityIntegrator`` and/or
     ``TurtlebotEkfSlam`` (a student's practice); the classes found replace the package's.
-~<every key of ekf_pipeline.DEFAULTS>
-    The filter's noise values, initial covariances, gate probability and timing rules.
+~<every option of core.pipeline.OPTIONS>
+    The filter's noise values, initial covariances, gate probability and timing rules
+    (``docs/parameters.md`` lists them with their defaults).
 
 Subscribers
 -----------
@@ -78,7 +75,6 @@ Services
     while another smoothing runs.
 """
 import importlib.util
-import math
 import os
 import threading
 import time
@@ -86,40 +82,59 @@ import time
 import numpy as np
 import rospy
 import tf2_ros
-from geometry_msgs.msg import Point, PoseStamped, TransformStamped
+from geometry_msgs.msg import PoseStamped, TransformStamped
 from nav_msgs.msg import Odometry, Path
 from std_srvs.srv import Trigger, TriggerResponse
-from visualization_msgs.msg import Marker, MarkerArray
+from visualization_msgs.msg import MarkerArray
 
-from ar_markers_correction.msg import Landmark, LandmarkArray, PointArray
-
-from ar_markers_correction.core.pipeline import DEFAULTS, EkfSlamPipeline
-from ar_markers_correction.filters.gating import chi2_threshold
+from ar_markers_correction.msg import LandmarkArray, PointArray
 from ar_markers_correction.core.map_file import MapFileError, load_map, save_map
+from ar_markers_correction.core.options import OptionTable, option
+from ar_markers_correction.core.outcomes import Status
+from ar_markers_correction.core.pipeline import DEFAULTS, EkfSlamPipeline
+from ar_markers_correction.core.transforms import (quaternion_to_yaw, se2_compose, se2_inverse,
+                                                   yaw_to_quaternion)
+from ar_markers_correction.nodes.messages import (landmark_array, landmark_marker_array,
+                                                  map_msg, markers_from_points, path_msg,
+                                                  pose_msg, smoothed_map_msg)
 from ar_markers_correction.nodes.ros_util import Diagnostics, DropCounter, get_params
-from ar_markers_correction.core.transforms import quaternion_to_yaw, se2_compose, se2_inverse, yaw_to_quaternion
 
-NODE_DEFAULTS = {
-    'map_frame': 'map',
-    'base_frame': 'base_link',
-    'odom_frame': 'odom_noise',
-    'publish_tf': False,
-    'path_period': 0.2,
-    'path_max_length': 20000,
-    'filter_file': '',
-    'map_file': '',
-    'map_save_period': 10.0,
-    'load_map': True,
-    'smoother': False,
-    'smoother_period': 0.0,
-    'smoother_key_spacing': 1.0,
-}
+NODE_OPTIONS = OptionTable('turtlebotEKF node', [
+    option('map_frame', 'map', 'frame of the estimate (REP 105 map)', group='frames'),
+    option('base_frame', 'base_link', 'robot frame; the corrected markers must be in it',
+           group='frames'),
+    option('odom_frame', 'odom_noise', 'frame of the input odometry, child of map with publish_tf',
+           group='frames'),
+    option('publish_tf', False, 'publish map → odom_frame (REP 105)', group='frames'),
+    option('path_period', 0.2, 's between two poses of ~path', group='outputs'),
+    option('path_max_length', 20000, 'poses kept in ~path', group='outputs'),
+    option('filter_file', '', "a student's filter classes (practice/); '' = the package's",
+           group='practice'),
+    option('map_file', '', "save/restore the landmark map here ('' = off)", group='map file'),
+    option('map_save_period', 10.0, 's between two map saves (and one at shutdown)',
+           group='map file'),
+    option('load_map', True, 'start from map_file when it exists', group='map file'),
+    option('smoother', False, 'record the run so that ~smooth can re-estimate it all',
+           group='smoothing'),
+    option('smoother_period', 0.0, 's between automatic smoothings (0 = on request only)',
+           group='smoothing'),
+    option('smoother_key_spacing', 1.0, 's, longest interval between two key poses of the smoother',
+           group='smoothing'),
+])
+NODE_DEFAULTS = NODE_OPTIONS.defaults()
 #: Filter counters that deserve a (throttled) warning when they grow.
 COUNTER_TEXT = {
     'gated': 'marker rejected by the chi2 gate',
     'refused': 'marker update refused by the filter (non-finite result)',
     'markers_non_finite': 'marker with non-finite values dropped',
     'markers_unmatched': 'marker frame dropped: no odometry reached its stamp in time',
+}
+#: Log line of each dropping status (``%s``: what was dropped).
+STATUS_TEXT = {
+    Status.STALE: 'dropped %s: older than what was already processed',
+    Status.NON_FINITE: 'dropped %s: non-finite values',
+    Status.TOO_OLD: 'dropped %s: older than the last odometry by more than max_marker_age',
+    Status.NO_ODOM: 'dropped %s: no odometry received yet',
 }
 FILTER_CLASS_NAMES = ('TurtlebotVelocityEkf', 'VelocityIntegrator', 'TurtlebotEkfSlam')
 
@@ -136,118 +151,16 @@ def load_filter_classes(path):
     spec.loader.exec_module(module)
     found = dict((n, getattr(module, n)) for n in FILTER_CLASS_NAMES if hasattr(module, n))
     if not found:
-        raise ValueError('filter_file %r defines none of %s' % (path, ', '.join(FILTER_CLASS_NAMES)))
+        raise ValueError('filter_file %r defines none of %s'
+                         % (path, ', '.join(FILTER_CLASS_NAMES)))
     return found
 
 
-def ellipse_points(mean, cov, probability=0.95, n=36):
-    """Points (n+1, 2) of the ``probability`` confidence ellipse of a 2-D Gaussian."""
-    k = math.sqrt(chi2_threshold(probability, 2))
-    vals, vecs = np.linalg.eigh(0.5 * (cov + cov.T))
-    vals = np.maximum(vals, 0.0)
-    t = np.linspace(0.0, 2.0 * math.pi, n + 1)
-    circle = np.vstack([np.cos(t), np.sin(t)])
-    return (vecs.dot(np.diag(k * np.sqrt(vals))).dot(circle)).T + np.asarray(mean)[None, :]
-
-
-LANDMARK_COLOR = (1.0, 0.1, 0.8, 1.0)   # magenta (r, g, b, a) of the landmark cylinders and ellipses
-
-
-def landmark_markers(stamp, frame, mid, mean, cov):
-    """The three rviz markers of landmark ``mid``: cylinder, id label beside it, 95 % ellipse.
-
-    ``mean`` (2,) and ``cov`` (2, 2) are the landmark's estimate in ``frame``; the markers use
-    the namespaces 'landmarks', 'labels' and 'ellipses', each with ``id = mid``.
-    """
-    def base(ns, kind):
-        m = Marker()
-        m.header.stamp = stamp
-        m.header.frame_id = frame
-        m.ns, m.id, m.type, m.action = ns, int(mid), kind, Marker.ADD
-        m.pose.orientation.w = 1.0
-        return m
-    mean = np.asarray(mean, dtype=float)
-    cov = np.asarray(cov, dtype=float)
-    body = base('landmarks', Marker.CYLINDER)
-    body.pose.position.x, body.pose.position.y, body.pose.position.z = float(mean[0]), float(mean[1]), 0.1
-    body.scale.x = body.scale.y = 0.12
-    body.scale.z = 0.2
-    body.color.r, body.color.g, body.color.b, body.color.a = LANDMARK_COLOR
-    label = base('labels', Marker.TEXT_VIEW_FACING)
-    # beside the cylinder (up-right in a top-down view), not on it: the text would hide it
-    label.pose.position.x, label.pose.position.y = float(mean[0]) + 0.1, float(mean[1]) + 0.1
-    label.pose.position.z = 0.35
-    label.scale.z = 0.15
-    label.color.r = label.color.g = label.color.b = label.color.a = 1.0
-    label.text = str(mid)
-    ring = base('ellipses', Marker.LINE_STRIP)
-    ring.scale.x = 0.015
-    ring.color.r, ring.color.g, ring.color.b, ring.color.a = LANDMARK_COLOR
-    ring.points = [Point(float(x), float(y), 0.01) for x, y in ellipse_points(mean, cov)]
-    return [body, label, ring]
-
-
-def pose_msg(stamp, frame, child_frame, pose, cov, vel, vcov):
-    """nav_msgs/Odometry of a planar pose (3,) + covariance (3, 3) and twist + covariance."""
-    msg = Odometry()
-    msg.header.stamp = stamp
-    msg.header.frame_id = frame
-    msg.child_frame_id = child_frame
-    msg.pose.pose.position.x, msg.pose.pose.position.y = float(pose[0]), float(pose[1])
-    o = msg.pose.pose.orientation
-    o.x, o.y, o.z, o.w = yaw_to_quaternion(pose[2])
-    msg.pose.covariance = _planar_covariance(cov)
-    msg.twist.twist.linear.x, msg.twist.twist.linear.y = float(vel[0]), float(vel[1])
-    msg.twist.twist.angular.z = float(vel[2])
-    msg.twist.covariance = _planar_covariance(vcov)
-    return msg
-
-
-def _landmark_array(stamp, frame, entries):
-    """LandmarkArray of ``(id, mean (2,), cov (2, 2), observations)`` entries."""
-    arr = LandmarkArray()
-    arr.header.stamp = stamp
-    arr.header.frame_id = frame
-    for mid, mean, cov, n in entries:
-        l = Landmark()
-        l.id = int(mid)
-        l.position.x, l.position.y = float(mean[0]), float(mean[1])
-        l.covariance = [float(v) for v in np.asarray(cov).reshape(-1)]
-        l.observations = int(n)
-        arr.landmarks.append(l)
-    return arr
-
-
-def landmark_array_msg(stamp, frame, pipeline):
-    """ar_markers_correction/LandmarkArray of the map of an :class:`EkfSlamPipeline`."""
-    return _landmark_array(stamp, frame, (
-        (mid, mean, cov, pipeline.observations[s])
-        for s, (mid, (mean, cov)) in enumerate(pipeline.landmarks().items())))
-
-
-def smoothed_map_msg(stamp, frame, run):
-    """LandmarkArray of a :class:`smoother.SmoothedRun`'s map (``observations``: the
-    sightings inside the smoother's gate)."""
-    return _landmark_array(stamp, frame, (
-        (mid, mean, cov, run.observations.get(int(mid), 0))
-        for mid, (mean, cov) in run.landmarks.items()))
-
-
-def markers_from_points(msg, base_frame):
-    """The pipeline's marker list from a PointArray: ``([(id, xy, cov)], [bad frames])``.
-
-    A point whose frame is not ``base_frame`` is left out and its frame reported.
-    """
-    markers, wrong = [], []
-    for p in msg.points:
-        frame = p.position.header.frame_id.lstrip('/')
-        if frame != base_frame:
-            wrong.append((p.id, frame))
-            continue
-        sx, sy = p.deviation.point.x, p.deviation.point.y
-        markers.append((p.id, [p.position.point.x, p.position.point.y],
-                        np.diag([sx * sx, sy * sy])))
-    return markers, wrong
+def odometry_pose(msg):
+    """``(x, y, yaw)`` of a nav_msgs/Odometry's pose."""
+    p = msg.pose.pose
+    return (p.position.x, p.position.y, quaternion_to_yaw(
+        (p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w)))
 
 
 class EkfSlamNode(object):
@@ -264,25 +177,39 @@ class EkfSlamNode(object):
         self.filter = EkfSlamPipeline(filter_params, classes, history=self.cfg['smoother'])
         self.smoothing = threading.Lock()   # one smoothing at a time
         # the pose after an odometry message stamped t is the pose at t + odom_delay
-        self.delay = rospy.Duration.from_sec(float(self.filter.params['odom_delay']))
+        self.delay = rospy.Duration.from_sec(float(self.filter.option('odom_delay')))
         self.saved_updates = None
-        if self.cfg['map_file'] and self.cfg['load_map'] and os.path.exists(self.cfg['map_file']):
-            try:
-                entries, _ = load_map(self.cfg['map_file'])
-            except MapFileError as err:
-                rospy.logerr('turtlebotEKF: %s: starting with an empty map', err)
-            else:
-                self.filter.set_prior_map(entries)
-                rospy.loginfo('turtlebotEKF: starting on the %d landmarks of %s (ids %s)',
-                              len(entries), self.cfg['map_file'], sorted(entries))
+        self._load_map()
         self.lock = threading.Lock()
         self.drops = DropCounter('turtlebotEKF')
-        self.last_odom = None          # last input Odometry message
+        self.last_odom = None          # last input Odometry message used
         self.last_path_t = None
         self.path = Path()
         self.path.header.frame_id = self.cfg['map_frame']
-        self.reported = dict(self.filter.counters)
+        self.reported = self.filter.counters()
+        self._advertise()
+        self.diagnostics = Diagnostics('turtlebotEKF', self._counters, self.drops)
+        self.sub_odom = rospy.Subscriber('odom', Odometry, self.on_odom, queue_size=100)
+        self.sub_markers = rospy.Subscriber('correctedPosition', PointArray, self.on_markers,
+                                            queue_size=20)
 
+    def _load_map(self):
+        """Start from ``~map_file`` when it exists (and ``~load_map``); a bad file is logged
+        and the node starts with an empty map."""
+        path = self.cfg['map_file']
+        if not (path and self.cfg['load_map'] and os.path.exists(path)):
+            return
+        try:
+            entries, _ = load_map(path)
+        except MapFileError as err:
+            rospy.logerr('turtlebotEKF: %s: starting with an empty map', err)
+            return
+        self.filter.set_prior_map(entries)
+        rospy.loginfo('turtlebotEKF: starting on the %d landmarks of %s (ids %s)',
+                      len(entries), path, sorted(entries))
+
+    def _advertise(self):
+        """Publishers, the tf broadcaster, the map-saving and smoothing timers, the service."""
         self.pub_pose = rospy.Publisher('~pose', Odometry, queue_size=10)
         self.pub_path = rospy.Publisher('~path', Path, queue_size=1, latch=True)
         self.pub_landmarks = rospy.Publisher('~landmarks', MarkerArray, queue_size=1, latch=True)
@@ -302,30 +229,25 @@ class EkfSlamNode(object):
         if self.cfg['smoother'] and float(self.cfg['smoother_period']) > 0.0:
             self.smooth_timer = rospy.Timer(rospy.Duration(float(self.cfg['smoother_period'])),
                                             lambda _: self._guarded(self.smooth), reset=True)
-        self.diagnostics = Diagnostics('turtlebotEKF', self._counters, self.drops)
-        self.sub_odom = rospy.Subscriber('odom', Odometry, self.on_odom, queue_size=100)
-        self.sub_markers = rospy.Subscriber('correctedPosition', PointArray, self.on_markers,
-                                            queue_size=20)
 
     # -- callbacks -----------------------------------------------------------------------
     def on_odom(self, msg):
         t = msg.header.stamp.to_sec()
         tw = msg.twist.twist
-        q = msg.pose.pose.orientation
-        pose = (msg.pose.pose.position.x, msg.pose.pose.position.y,
-                quaternion_to_yaw((q.x, q.y, q.z, q.w)))
         with self.lock:
-            status = self.filter.on_odom(t, [tw.linear.x, tw.linear.y, tw.angular.z], pose)
-            self._report(status, 'odometry at %.3f s' % t)
-            if status in ('ok', 'first', 'reset'):
-                self.last_odom = msg
-                applied = [st for st, res in self.filter.frames_applied if res == 'ok']
-                if applied:       # marker frames that were waiting for this odometry
-                    self._publish_map(rospy.Time.from_sec(applied[-1]))
-                for st, res in self.filter.frames_applied:
-                    self._report(res, 'marker frame at %.3f s' % st)
-                self._publish_pose(msg.header.stamp + self.delay)
-            if status == 'reset':
+            result = self.filter.on_odom(t, [tw.linear.x, tw.linear.y, tw.angular.z],
+                                         odometry_pose(msg))
+            self._report(result.status, 'odometry at %.3f s' % t)
+            if not result.status.used:
+                return
+            self.last_odom = msg
+            applied = result.last_applied()
+            if applied is not None:       # marker frames that were waiting for this odometry
+                self._publish_map(rospy.Time.from_sec(applied))
+            for frame in result.applied:
+                self._report(frame.status, 'marker frame at %.3f s' % frame.stamp)
+            self._publish_pose(msg.header.stamp + self.delay)
+            if result.status is Status.RESET:
                 self._publish_map(msg.header.stamp)   # the latched map would keep the old one
                 if self.cfg['smoother']:
                     self._clear_smoothed(msg.header.stamp)
@@ -340,38 +262,36 @@ class EkfSlamNode(object):
             self.drops.count('wrong_frame', 'marker %d in frame %r, expected %r'
                              % (mid, frame, self.cfg['base_frame']))
         with self.lock:
-            status = self.filter.on_markers(stamp.to_sec(), markers)
-            self._report(status, 'marker frame at %.3f s' % stamp.to_sec())
-            if status == 'ok':
+            result = self.filter.on_markers(stamp.to_sec(), markers)
+            self._report(result.status, 'marker frame at %.3f s' % stamp.to_sec())
+            if result.status is Status.OK:
                 self._publish_map(stamp)
-                # the corrected pose is the one at the newest odometry, not at the image
-                # (or at the image when it is newer); with that message's own stamp: a
-                # round trip through a float second moves a stamp by up to a microsecond
-                t_pose = self.filter.t_integrated
-                if t_pose == self.last_odom.header.stamp.to_sec() + self.delay.to_sec():
-                    self._publish_pose(self.last_odom.header.stamp + self.delay)
-                elif t_pose == stamp.to_sec():
-                    self._publish_pose(stamp)
-                else:
-                    self._publish_pose(rospy.Time.from_sec(t_pose))
+                self._publish_pose(self._pose_stamp(stamp))
+
+    def _pose_stamp(self, frame_stamp):
+        """Stamp of the pose after a frame: the newest odometry's (or the frame's when it is
+        newer), as that message's own stamp — a round trip through a float second moves a
+        stamp by up to a microsecond."""
+        t_pose = self.filter.pose_time()
+        if t_pose == self.last_odom.header.stamp.to_sec() + self.delay.to_sec():
+            return self.last_odom.header.stamp + self.delay
+        if t_pose == frame_stamp.to_sec():
+            return frame_stamp
+        return rospy.Time.from_sec(t_pose)
 
     def _report(self, status, what):
-        messages = {
-            'stale': 'dropped %s: older than what was already processed' % what,
-            'non_finite': 'dropped %s: non-finite values' % what,
-            'too_old': 'dropped %s: older than the last odometry by more than max_marker_age' % what,
-            'no_odom': 'dropped %s: no odometry received yet' % what,
-        }
-        if status == 'reset':
+        """Log a reset, count a dropped message and the filter counters that grew."""
+        if status is Status.RESET:
             rospy.logwarn('turtlebotEKF: time jumped backwards (%s): bag restarted? '
                           'filter reset to its initial state', what)
             self.path.poses = []
-        elif status in messages:
-            self.drops.count(status, messages[status])
-        for key, n in self.filter.counters.items():
+        elif status in STATUS_TEXT:
+            self.drops.count(status.value, STATUS_TEXT[status] % what)
+        counters = self.filter.counters()
+        for key, n in counters.items():
             if key in COUNTER_TEXT and n > self.reported.get(key, 0):
                 self.drops.count(key, '%s (%s)' % (COUNTER_TEXT[key], what))
-        self.reported = dict(self.filter.counters)
+        self.reported = counters
 
     # -- outputs -------------------------------------------------------------------------
     def _publish_pose(self, stamp):
@@ -394,10 +314,7 @@ class EkfSlamNode(object):
             self._publish_map_to_odom(stamp, pose)
 
     def _publish_map_to_odom(self, stamp, pose):
-        op = self.last_odom.pose.pose
-        odom_base = np.array([op.position.x, op.position.y, quaternion_to_yaw(
-            (op.orientation.x, op.orientation.y, op.orientation.z, op.orientation.w))])
-        map_odom = se2_compose(pose, se2_inverse(odom_base))
+        map_odom = se2_compose(pose, se2_inverse(np.array(odometry_pose(self.last_odom))))
         tf = TransformStamped()
         tf.header.stamp = stamp
         tf.header.frame_id = self.cfg['map_frame']
@@ -408,34 +325,23 @@ class EkfSlamNode(object):
         self.tf_broadcaster.sendTransform(tf)
 
     def _publish_map(self, stamp):
-        arr = landmark_array_msg(stamp, self.cfg['map_frame'], self.filter)
-        clear = Marker()               # rviz drops what is no longer in the map (a reset)
-        clear.header.stamp = stamp
-        clear.header.frame_id = self.cfg['map_frame']
-        clear.action = Marker.DELETEALL
-        markers = MarkerArray(markers=[clear])
-        for l in arr.landmarks:
-            markers.markers.extend(self._landmark_markers(
-                stamp, l.id, (l.position.x, l.position.y), np.reshape(l.covariance, (2, 2))))
+        arr = map_msg(stamp, self.cfg['map_frame'], self.filter.map_entries())
         self.pub_map.publish(arr)
-        self.pub_landmarks.publish(markers)
-
-    def _landmark_markers(self, stamp, mid, mean, cov):
-        return landmark_markers(stamp, self.cfg['map_frame'], mid, mean, cov)
+        self.pub_landmarks.publish(landmark_marker_array(stamp, self.cfg['map_frame'], arr))
 
     def _counters(self):
         with self.lock:
-            out = list(self.filter.counters.items())
-            out.append(('landmarks', len(self.filter.ids)))
+            out = self.filter.counters()
+            out['landmarks'] = self.filter.landmark_count()
         return dict(out)
 
     def save_map(self):
         """Write the map to ``~map_file`` when it changed since the last write."""
         with self.lock:
-            updates = (self.filter.counters['updates'], len(self.filter.ids))
-            if updates == self.saved_updates or not self.filter.ids:
+            updates = (self.filter.counters()['updates'], self.filter.landmark_count())
+            if updates == self.saved_updates or not self.filter.landmark_count():
                 return
-            entries, stamp = self.filter.map_entries(), self.filter.t_odom or 0.0
+            entries, stamp = self.filter.map_entries(), self.filter.odom_time() or 0.0
         try:
             save_map(self.cfg['map_file'], entries, stamp, self.cfg['map_frame'])
             self.saved_updates = updates
@@ -455,25 +361,27 @@ class EkfSlamNode(object):
             return TriggerResponse(False, 'a smoothing is already running')
         try:
             with self.lock:
-                if self.filter.history is None or not len(self.filter.history):
+                if not self.filter.history_length():
                     return TriggerResponse(False, 'nothing to smooth yet (no odometry)')
                 snapshot = self.filter.history_snapshot()
-            t0 = time.time()
-            try:
-                run = self.filter.smooth(float(self.cfg['smoother_key_spacing']),
-                                         snapshot=snapshot)
-            except Exception as err:   # noqa: BLE001 -- a failed smoothing must not kill the node
-                self.drops.count('smoothing_failed', 'smoothing failed: %r' % (err,))
-                return TriggerResponse(False, 'smoothing failed: %r' % (err,))
-            self._publish_smoothed(run)
-            st = run.stats
-            text = ('smoothed %.1f s: %d keys, %d landmarks, %d sightings (%d outside the gate) '
-                    'in %.2f s' % (run.key_t[-1] - run.key_t[0], st['keys'], st['landmarks'],
-                                   st['sightings'], st['dropped'], time.time() - t0))
-            rospy.loginfo('turtlebotEKF: %s', text)
-            return TriggerResponse(True, text)
+            return self._smooth_snapshot(snapshot)
         finally:
             self.smoothing.release()
+
+    def _smooth_snapshot(self, snapshot):
+        t0 = time.time()
+        try:
+            run = self.filter.smooth(float(self.cfg['smoother_key_spacing']), snapshot=snapshot)
+        except Exception as err:   # noqa: BLE001 -- a failed smoothing must not kill the node
+            self.drops.count('smoothing_failed', 'smoothing failed: %r' % (err,))
+            return TriggerResponse(False, 'smoothing failed: %r' % (err,))
+        self._publish_smoothed(run)
+        st = run.stats
+        text = ('smoothed %.1f s: %d keys, %d landmarks, %d sightings (%d outside the gate) '
+                'in %.2f s' % (run.key_t[-1] - run.key_t[0], st['keys'], st['landmarks'],
+                               st['sightings'], st['dropped'], time.time() - t0))
+        rospy.loginfo('turtlebotEKF: %s', text)
+        return TriggerResponse(True, text)
 
     def _guarded(self, fn):
         """Run a timer's job; an exception is logged and counted, never the end of the
@@ -486,44 +394,22 @@ class EkfSlamNode(object):
 
     def _clear_smoothed(self, stamp):
         """After a reset the latched smoothed path and map belong to the old run."""
-        path = Path()
-        path.header.stamp = stamp
-        path.header.frame_id = self.cfg['map_frame']
-        self.pub_path_smoothed.publish(path)
-        self.pub_map_smoothed.publish(_landmark_array(stamp, self.cfg['map_frame'], ()))
+        self.pub_path_smoothed.publish(path_msg(stamp, self.cfg['map_frame'], ()))
+        self.pub_map_smoothed.publish(landmark_array(stamp, self.cfg['map_frame'], ()))
 
     def _publish_smoothed(self, run):
         frame = self.cfg['map_frame']
         stamp = rospy.Time.from_sec(float(run.key_t[-1]))
-        path = Path()
-        path.header.stamp = stamp
-        path.header.frame_id = frame
-        for t, p in zip(run.key_t, run.key_pose):
-            ps = PoseStamped()
-            ps.header.stamp = rospy.Time.from_sec(float(t))
-            ps.header.frame_id = frame
-            ps.pose.position.x, ps.pose.position.y = float(p[0]), float(p[1])
-            o = ps.pose.orientation
-            o.x, o.y, o.z, o.w = yaw_to_quaternion(float(p[2]))
-            path.poses.append(ps)
-        self.pub_path_smoothed.publish(path)
+        self.pub_path_smoothed.publish(path_msg(stamp, frame, (
+            (rospy.Time.from_sec(float(t)), p) for t, p in zip(run.key_t, run.key_pose))))
         self.pub_map_smoothed.publish(smoothed_map_msg(stamp, frame, run))
 
     def spin(self):
         rospy.spin()
         rospy.loginfo('turtlebotEKF: %d landmarks; counters: %s; drops: %s',
-                      len(self.filter.ids),
-                      ', '.join('%s=%d' % kv for kv in self.filter.counters.items()),
+                      self.filter.landmark_count(),
+                      ', '.join('%s=%d' % kv for kv in self.filter.counters().items()),
                       self.drops.summary())
-
-
-def _planar_covariance(cov3):
-    """Row-major 6x6 ROS covariance from a (3, 3) covariance of (x, y, yaw)."""
-    out = np.zeros((6, 6))
-    idx = [0, 1, 5]
-    out[np.ix_(idx, idx)] = cov3
-    out[2, 2] = out[3, 3] = out[4, 4] = 1e-9
-    return [float(v) for v in out.reshape(-1)]
 
 
 def main():

@@ -38,20 +38,20 @@ import random
 import rospy
 from nav_msgs.msg import Odometry
 
-from ar_markers_correction.core.odom_noise import NoisyOdometry, pose_covariance_6x6, twist_covariance_6x6
+from ar_markers_correction.core.odom_noise import OPTIONS as injector_options
+from ar_markers_correction.core.odom_noise import NoisyOdometry, twist_covariance
+from ar_markers_correction.core.options import OptionTable, combine, option
+from ar_markers_correction.core.outcomes import Status
 from ar_markers_correction.nodes.ros_util import Diagnostics, DropCounter, get_params
-from ar_markers_correction.core.transforms import quaternion_to_yaw, yaw_to_quaternion
+from ar_markers_correction.core.transforms import planar_covariance_6x6, quaternion_to_yaw
+from ar_markers_correction.nodes.messages import noisy_odometry_msg
 
-DEFAULTS = {
-    'sigma_v': 0.07,
-    'sigma_w': 0.06,
-    'seed': -1,
-    'max_dt': 0.1,
-    'frame_id': 'odom_noise',
-    'child_frame_id': 'base_link',
-    'reset_jump': 1.0,
-    'start_at_first_odom': True,
-}
+#: The node's own options (frames); the injector's are ``core.odom_noise.OPTIONS``.
+OPTIONS = OptionTable('odomNoise node', [
+    option('frame_id', 'odom_noise', 'frame of /odomNoise', group='frames'),
+    option('child_frame_id', 'base_link', 'child frame of /odomNoise', group='frames'),
+])
+DEFAULTS = combine('odomNoise', injector_options, OPTIONS).defaults()
 
 
 class OdomNoiseNode(object):
@@ -68,7 +68,8 @@ class OdomNoiseNode(object):
                                    self.cfg['start_at_first_odom'])
         self.injector = self.noisy.injector
         self.drops = DropCounter('odomNoise')
-        self.twist_cov = [float(v) for v in twist_covariance_6x6(self.cfg["sigma_v"], self.cfg["sigma_w"])]
+        self.twist_cov = planar_covariance_6x6(
+            twist_covariance(self.cfg['sigma_v'], self.cfg['sigma_w']), 0.0)
         self.pub = rospy.Publisher('/odomNoise', Odometry, queue_size=50)
         self.diagnostics = Diagnostics('odomNoise', lambda: {
             'messages': self.injector.steps, 'resets': self.injector.resets,
@@ -85,29 +86,20 @@ class OdomNoiseNode(object):
             t, msg.twist.twist.linear.x, msg.twist.twist.angular.z,
             (msg.pose.pose.position.x, msg.pose.pose.position.y,
              quaternion_to_yaw((q.x, q.y, q.z, q.w))))
-        if status == 'stale':
+        if status is Status.STALE:
             self.drops.count('stale', '/odom at %.3f s older than the last one (%.3f s): '
                              'dropped' % (t, last))
             return
-        if status == 'non_finite':
+        if status is Status.NON_FINITE:
             self.drops.count('non_finite', '/odom at %.3f s has a non-finite twist or stamp: '
                              'dropped' % t)
             return
-        if status == 'reset':
+        if status is Status.RESET:
             rospy.logwarn('odomNoise: stamps jumped back %.1f s (bag restarted?): integration '
                           'restarted at the pose of this message', last - t)
-        out = Odometry()
-        out.header.stamp = msg.header.stamp
-        out.header.frame_id = self.cfg['frame_id']
-        out.child_frame_id = self.cfg['child_frame_id']
-        out.pose.pose.position.x, out.pose.pose.position.y = float(pose[0]), float(pose[1])
-        o = out.pose.pose.orientation
-        o.x, o.y, o.z, o.w = yaw_to_quaternion(pose[2])
-        out.pose.covariance = [float(v) for v in pose_covariance_6x6(cov)]
-        out.twist.twist.linear.x = step.v
-        out.twist.twist.angular.z = step.w
-        out.twist.covariance = self.twist_cov
-        self.pub.publish(out)
+        self.pub.publish(noisy_odometry_msg(msg.header.stamp, self.cfg['frame_id'],
+                                            self.cfg['child_frame_id'], pose, cov, step.v,
+                                            step.w, self.twist_cov))
 
     def spin(self):
         rospy.spin()

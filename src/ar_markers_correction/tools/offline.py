@@ -1,7 +1,7 @@
 """Offline runner: a bag through the package's pipeline without a roscore, in stamp order.
 
 The same cores the nodes wrap, through :class:`pipeline_runner.PipelineRunner`, and the same
-message builders (``ekf_node.pose_msg``, ``ekf_node.landmark_array_msg``) process the input in the
+message builders (:mod:`nodes.messages`) process the input in the
 order of the message stamps, many times faster than real time. The output bag has the topics
 of a live replay (``/odom``, ``/odomNoise``, ``/correctedPosition``, ``/turtlebotEKF/pose``,
 ``/turtlebotEKF/map``, ``/ground_truth/markers``), so ``scripts/evaluate`` reads both alike.
@@ -19,7 +19,7 @@ MRCLAM's, where the pose after a command stamped ``t`` is the pose at ``t + odom
 ``turtlebotEKF.py`` stamps its poses the same way.
 
 Smoothing (``smooth=True``, ``run_offline --smooth``): the EKF records its inputs and, at the
-end of the bag, :meth:`ekf_pipeline.EkfSlamPipeline.smooth` re-estimates the whole run; the
+end of the bag, :meth:`core.pipeline.EkfSlamPipeline.smooth` re-estimates the whole run; the
 output bag gets ``/turtlebotEKF/pose_smoothed`` (nav_msgs/Odometry, one per
 ``/turtlebotEKF/pose``, same stamps, the smoothed pose and its marginal covariance; twist
 left zero) and ``/turtlebotEKF/map_smoothed`` (LandmarkArray), so that ``scripts/evaluate
@@ -29,14 +29,13 @@ scores the smoothed run like the filter's.
 import numpy as np
 import rosbag
 import rospy
-from nav_msgs.msg import Odometry
 
-from ar_markers_correction.msg import BetterPoints, PointArray
-
-from ar_markers_correction.nodes.ekf_node import landmark_array_msg, pose_msg, smoothed_map_msg
-from ar_markers_correction.core.odom_noise import pose_covariance_6x6, twist_covariance_6x6
+from ar_markers_correction.core.outcomes import Status
 from ar_markers_correction.core.pipeline_runner import PipelineRunner
-from ar_markers_correction.core.transforms import quaternion_to_yaw, yaw_to_quaternion
+from ar_markers_correction.core.transforms import planar_covariance_6x6, quaternion_to_yaw
+from ar_markers_correction.nodes.messages import (map_msg, noisy_odometry_msg, points_msg,
+                                                  pose_msg, smoothed_map_msg)
+
 
 def _input_messages(bag_path, odom_topic, markers_topic, truth_topic):
     """Input messages sorted by stamp; at equal stamps odometry goes first (as live)."""
@@ -54,6 +53,83 @@ def _input_messages(bag_path, odom_topic, markers_topic, truth_topic):
             items.append((stamp.to_sec(), order, len(items), topic, msg))
     items.sort(key=lambda it: it[:3])
     return items
+
+
+class _Replay(object):
+    """One offline run: the runner, the output bag (or None) and what the result collects."""
+
+    def __init__(self, runner, out, odom_topic):
+        self.runner = runner
+        self.out = out
+        self.odom_topic = odom_topic
+        self.delay = rospy.Duration.from_sec(float(runner.ekf.option('odom_delay')))
+        sigma = runner.noise_params
+        self.twist_cov = planar_covariance_6x6(
+            np.diag([sigma['sigma_v'] ** 2, 0.0, sigma['sigma_w'] ** 2]), 0.0)
+        self.ts, self.poses, self.covs, self.ekf_t, self.stamps = [], [], [], [], []
+
+    def write(self, topic, msg, t):
+        if self.out:
+            self.out.write(topic, msg, t)
+
+    def odom(self, stamp, msg):
+        """One /odom message through odomNoise and the EKF; the outputs it causes."""
+        q = msg.pose.pose.orientation
+        noisy, result = self.runner.odom(
+            stamp, msg.twist.twist.linear.x, msg.twist.twist.angular.z,
+            (msg.pose.pose.position.x, msg.pose.pose.position.y,
+             quaternion_to_yaw((q.x, q.y, q.z, q.w))))
+        if noisy is None or not result.status.used:
+            return
+        ekf = self.runner.ekf
+        pose, cov = ekf.pose()
+        self.ts.append(stamp + self.delay.to_sec())
+        self.poses.append(pose)
+        self.covs.append(cov)
+        self.ekf_t.append(ekf.odom_time())
+        self.stamps.append(msg.header.stamp + self.delay)
+        if self.out:
+            t = msg.header.stamp
+            applied = result.last_applied()
+            if applied is not None:
+                self.write('/turtlebotEKF/map', map_msg(rospy.Time.from_sec(applied), 'map',
+                                                        ekf.map_entries()), t)
+            self.write(self.odom_topic, msg, t)
+            npose, ncov, v, w = noisy
+            self.write('/odomNoise', noisy_odometry_msg(t, 'odom_noise', 'base_link', npose,
+                                                        ncov, v, w, self.twist_cov), t)
+            self.write('/turtlebotEKF/pose', pose_msg(t + self.delay, 'map', 'base_link', pose,
+                                                      cov, *ekf.velocity_estimate()), t)
+
+    def frame(self, stamp, msg):
+        """One detector frame through the corrector (as dataGetter.py) and the EKF."""
+        corrected = self.runner.correct([(m.id, m.pose.position.x, m.pose.position.y,
+                                          m.pose.position.z) for m in msg.markers])
+        if not corrected:
+            return
+        mstamp = msg.markers[0].header.stamp
+        result = self.runner.frame(stamp, corrected)
+        self.write('/correctedPosition', points_msg(mstamp, 'base_link', corrected), mstamp)
+        if result.status is Status.OK and self.out:
+            self.write('/turtlebotEKF/map', map_msg(mstamp, 'map', self.runner.ekf.map_entries()),
+                       mstamp)
+
+    def result(self):
+        ekf = self.runner.ekf
+        return {'t': np.array(self.ts), 'pose': np.array(self.poses), 'cov': np.array(self.covs),
+                'landmarks': ekf.landmarks(), 'counters': dict(ekf.counters())}
+
+    def smooth(self, res, key_spacing):
+        """Smooth the run; its poses at the EKF's pose times into ``res`` and the bag."""
+        run = self.runner.ekf.smooth(key_spacing)
+        sp, sc = run.poses_at(self.ekf_t)
+        res.update(smoothed=run, smoothed_pose=sp, smoothed_cov=sc)
+        zero = (np.zeros(3), np.zeros((3, 3)))
+        for st, p, c in zip(self.stamps, sp, sc):
+            self.write('/turtlebotEKF/pose_smoothed', pose_msg(st, 'map', 'base_link', p, c, *zero),
+                       st)
+        last = self.stamps[-1]
+        self.write('/turtlebotEKF/map_smoothed', smoothed_map_msg(last, 'map', run), last)
 
 
 def run_bag(in_bag, out_bag=None, progress=None, odom_topic='/odom',
@@ -74,102 +150,25 @@ def run_bag(in_bag, out_bag=None, progress=None, odom_topic='/odom',
         ``smoothed_cov`` at ``t``.
     """
     runner = PipelineRunner(history=smooth, **runner_args)
-    delay = rospy.Duration.from_sec(float(runner.ekf.params['odom_delay']))
-    sigma = runner.noise_params
-    twist_cov = [float(v) for v in twist_covariance_6x6(sigma['sigma_v'], sigma['sigma_w'])]
     items = _input_messages(in_bag, odom_topic, markers_topic, truth_topic)
     out = rosbag.Bag(out_bag, 'w') if out_bag else None
-    ts, poses, covs, ekf_t, stamps = [], [], [], [], []
+    replay = _Replay(runner, out, odom_topic)
     try:
         for k, (stamp, _, _, topic, msg) in enumerate(items):
             if progress is not None and k % 500 == 0:
                 progress(k / float(max(1, len(items))))
             if topic == truth_topic:
-                if out:
-                    out.write(topic, msg, rospy.Time.from_sec(stamp))
-                continue
-            if topic == odom_topic:
-                q = msg.pose.pose.orientation
-                noisy, status = runner.odom(
-                    stamp, msg.twist.twist.linear.x, msg.twist.twist.angular.z,
-                    (msg.pose.pose.position.x, msg.pose.pose.position.y,
-                     quaternion_to_yaw((q.x, q.y, q.z, q.w))))
-                if noisy is None or status not in ('ok', 'first', 'reset'):
-                    continue
-                pose, cov = runner.ekf.pose()
-                ts.append(stamp + delay.to_sec())
-                poses.append(pose)
-                covs.append(cov)
-                ekf_t.append(runner.ekf.t_odom)
-                stamps.append(msg.header.stamp + delay)
-                if out:
-                    t = msg.header.stamp
-                    applied = [s for s, res in runner.ekf.frames_applied if res == 'ok']
-                    if applied:
-                        st = rospy.Time.from_sec(applied[-1])
-                        out.write('/turtlebotEKF/map', landmark_array_msg(st, 'map', runner.ekf), t)
-                    out.write(odom_topic, msg, t)
-                    out.write('/odomNoise', _noisy_msg(msg, noisy, twist_cov), t)
-                    out.write('/turtlebotEKF/pose', pose_msg(t + delay, 'map', 'base_link', pose,
-                                                             cov, *runner.ekf.velocity_estimate()),
-                              t)
-                continue
-            # a marker frame, through the corrector as dataGetter.py does it
-            corrected = runner.correct([(m.id, m.pose.position.x, m.pose.position.y,
-                                         m.pose.position.z) for m in msg.markers])
-            if not corrected:
-                continue
-            mstamp = msg.markers[0].header.stamp
-            status = runner.frame(stamp, corrected)
-            if out:
-                points = PointArray()
-                points.points = [_point_msg(m, mstamp) for m in corrected]
-                out.write('/correctedPosition', points, mstamp)
-                if status == 'ok':
-                    out.write('/turtlebotEKF/map', landmark_array_msg(mstamp, 'map', runner.ekf),
-                              mstamp)
-        res = {'t': np.array(ts), 'pose': np.array(poses), 'cov': np.array(covs),
-               'landmarks': runner.ekf.landmarks(), 'counters': dict(runner.ekf.counters)}
-        if smooth and len(ts):
-            run = runner.ekf.smooth(smoother_key_spacing)
-            sp, sc = run.poses_at(ekf_t)
-            res.update(smoothed=run, smoothed_pose=sp, smoothed_cov=sc)
-            if out:
-                zero = (np.zeros(3), np.zeros((3, 3)))
-                for st, p, c in zip(stamps, sp, sc):
-                    out.write('/turtlebotEKF/pose_smoothed',
-                              pose_msg(st, 'map', 'base_link', p, c, *zero), st)
-                last = stamps[-1]
-                out.write('/turtlebotEKF/map_smoothed', smoothed_map_msg(last, 'map', run), last)
+                replay.write(topic, msg, rospy.Time.from_sec(stamp))
+            elif topic == odom_topic:
+                replay.odom(stamp, msg)
+            else:
+                replay.frame(stamp, msg)
+        res = replay.result()
+        if smooth and len(replay.ts):
+            replay.smooth(res, smoother_key_spacing)
     finally:
         if out:
             out.close()
     if progress is not None:
         progress(1.0)
     return res
-
-
-def _noisy_msg(msg, noisy, twist_cov):
-    pose, cov, v, w = noisy
-    out = Odometry()
-    out.header.stamp = msg.header.stamp
-    out.header.frame_id = 'odom_noise'
-    out.child_frame_id = 'base_link'
-    out.pose.pose.position.x, out.pose.pose.position.y = float(pose[0]), float(pose[1])
-    o = out.pose.pose.orientation
-    o.x, o.y, o.z, o.w = yaw_to_quaternion(pose[2])
-    out.pose.covariance = [float(c) for c in pose_covariance_6x6(cov)]
-    out.twist.twist.linear.x = v
-    out.twist.twist.angular.z = w
-    out.twist.covariance = twist_cov
-    return out
-
-
-def _point_msg(marker, stamp):
-    bp = BetterPoints()
-    bp.id = int(marker.id)
-    for field, vec in ((bp.position, marker.position), (bp.deviation, marker.deviation)):
-        field.header.stamp = stamp
-        field.header.frame_id = 'base_link'
-        field.point.x, field.point.y, field.point.z = [float(c) for c in vec]
-    return bp

@@ -1,0 +1,180 @@
+"""ROS message builders shared by the nodes and the offline runner (imports message modules).
+
+One builder per message the package publishes from the core's plain values, so that a live
+node and ``run_offline`` write the same fields: the EKF's pose (nav_msgs/Odometry with the
+planar covariance), the noisy odometry, the landmark map (LandmarkArray), its rviz markers
+(cylinder, id label, 95 % ellipse), paths, and the corrected markers (PointArray), and the
+parser of a PointArray into the pipeline's input.
+"""
+import numpy as np
+from geometry_msgs.msg import Point, PoseStamped
+from nav_msgs.msg import Odometry, Path
+from visualization_msgs.msg import Marker, MarkerArray
+
+from ar_markers_correction.msg import BetterPoints, Landmark, LandmarkArray, PointArray
+from ar_markers_correction.core.transforms import (ellipse_points, planar_covariance_6x6,
+                                                   yaw_to_quaternion)
+
+#: (r, g, b, a) of the landmark cylinders and ellipses (magenta).
+LANDMARK_COLOR = (1.0, 0.1, 0.8, 1.0)
+#: Variance of z, roll and pitch in the EKF's pose messages (fixed by the planar model).
+PLANAR_FIXED_VARIANCE = 1e-9
+
+
+def _set_pose(pose_msg, pose):
+    """Fill a geometry_msgs/Pose from a planar ``(x, y, yaw)``."""
+    pose_msg.position.x, pose_msg.position.y = float(pose[0]), float(pose[1])
+    o = pose_msg.orientation
+    o.x, o.y, o.z, o.w = yaw_to_quaternion(pose[2])
+
+
+def pose_msg(stamp, frame, child_frame, pose, cov, vel, vcov):
+    """nav_msgs/Odometry of a planar pose (3,) + covariance (3, 3) and twist + covariance;
+    z, roll and pitch get :data:`PLANAR_FIXED_VARIANCE`."""
+    msg = Odometry()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame
+    msg.child_frame_id = child_frame
+    _set_pose(msg.pose.pose, pose)
+    msg.pose.covariance = planar_covariance_6x6(cov, PLANAR_FIXED_VARIANCE)
+    msg.twist.twist.linear.x, msg.twist.twist.linear.y = float(vel[0]), float(vel[1])
+    msg.twist.twist.angular.z = float(vel[2])
+    msg.twist.covariance = planar_covariance_6x6(vcov, PLANAR_FIXED_VARIANCE)
+    return msg
+
+
+def noisy_odometry_msg(stamp, frame, child_frame, pose, cov, v, w, twist_cov):
+    """nav_msgs/Odometry of ``odomNoise``: the integrated noisy pose with its covariance
+    (x, y, yaw; 0 elsewhere) and the noisy twist ``(v, 0, w)`` with ``twist_cov`` (36)."""
+    out = Odometry()
+    out.header.stamp = stamp
+    out.header.frame_id = frame
+    out.child_frame_id = child_frame
+    _set_pose(out.pose.pose, pose)
+    out.pose.covariance = planar_covariance_6x6(cov, 0.0)
+    out.twist.twist.linear.x = v
+    out.twist.twist.angular.z = w
+    out.twist.covariance = twist_cov
+    return out
+
+
+def landmark_array(stamp, frame, entries):
+    """ar_markers_correction/LandmarkArray of ``(id, mean (2,), cov (2, 2), observations)``
+    entries."""
+    arr = LandmarkArray()
+    arr.header.stamp = stamp
+    arr.header.frame_id = frame
+    for mid, mean, cov, n in entries:
+        lm = Landmark()
+        lm.id = int(mid)
+        lm.position.x, lm.position.y = float(mean[0]), float(mean[1])
+        lm.covariance = [float(v) for v in np.asarray(cov).reshape(-1)]
+        lm.observations = int(n)
+        arr.landmarks.append(lm)
+    return arr
+
+
+def map_msg(stamp, frame, entries):
+    """LandmarkArray of a pipeline's ``map_entries()`` (``{id: (mean, cov, observations)}``)."""
+    return landmark_array(stamp, frame, ((mid, m, c, n) for mid, (m, c, n) in entries.items()))
+
+
+def smoothed_map_msg(stamp, frame, run):
+    """LandmarkArray of a :class:`smoother.SmoothedRun`'s map (``observations``: the
+    sightings inside the smoother's gate)."""
+    return landmark_array(stamp, frame, (
+        (mid, mean, cov, run.observations.get(int(mid), 0))
+        for mid, (mean, cov) in run.landmarks.items()))
+
+
+def landmark_markers(stamp, frame, mid, mean, cov):
+    """The three rviz markers of landmark ``mid``: cylinder, id label beside it, 95 % ellipse.
+
+    ``mean`` (2,) and ``cov`` (2, 2) are the landmark's estimate in ``frame``; the markers use
+    the namespaces 'landmarks', 'labels' and 'ellipses', each with ``id = mid``.
+    """
+    def base(ns, kind):
+        m = Marker()
+        m.header.stamp = stamp
+        m.header.frame_id = frame
+        m.ns, m.id, m.type, m.action = ns, int(mid), kind, Marker.ADD
+        m.pose.orientation.w = 1.0
+        return m
+    mean = np.asarray(mean, dtype=float)
+    cov = np.asarray(cov, dtype=float)
+    body = base('landmarks', Marker.CYLINDER)
+    body.pose.position.x, body.pose.position.y = float(mean[0]), float(mean[1])
+    body.pose.position.z = 0.1
+    body.scale.x = body.scale.y = 0.12
+    body.scale.z = 0.2
+    body.color.r, body.color.g, body.color.b, body.color.a = LANDMARK_COLOR
+    label = base('labels', Marker.TEXT_VIEW_FACING)
+    # beside the cylinder (up-right in a top-down view), not on it: the text would hide it
+    label.pose.position.x, label.pose.position.y = float(mean[0]) + 0.1, float(mean[1]) + 0.1
+    label.pose.position.z = 0.35
+    label.scale.z = 0.15
+    label.color.r = label.color.g = label.color.b = label.color.a = 1.0
+    label.text = str(mid)
+    ring = base('ellipses', Marker.LINE_STRIP)
+    ring.scale.x = 0.015
+    ring.color.r, ring.color.g, ring.color.b, ring.color.a = LANDMARK_COLOR
+    ring.points = [Point(float(x), float(y), 0.01) for x, y in ellipse_points(mean, cov)]
+    return [body, label, ring]
+
+
+def landmark_marker_array(stamp, frame, arr):
+    """MarkerArray of a LandmarkArray: DELETEALL first (rviz drops what is no longer in the
+    map, after a reset), then :func:`landmark_markers` of each landmark."""
+    clear = Marker()
+    clear.header.stamp = stamp
+    clear.header.frame_id = frame
+    clear.action = Marker.DELETEALL
+    markers = MarkerArray(markers=[clear])
+    for lm in arr.landmarks:
+        markers.markers.extend(landmark_markers(
+            stamp, frame, lm.id, (lm.position.x, lm.position.y), np.reshape(lm.covariance, (2, 2))))
+    return markers
+
+
+def path_msg(stamp, frame, stamped_poses):
+    """nav_msgs/Path of ``(rospy.Time, (x, y, yaw))`` pairs."""
+    path = Path()
+    path.header.stamp = stamp
+    path.header.frame_id = frame
+    for t, p in stamped_poses:
+        ps = PoseStamped()
+        ps.header.stamp = t
+        ps.header.frame_id = frame
+        _set_pose(ps.pose, p)
+        path.poses.append(ps)
+    return path
+
+
+def points_msg(stamp, frame, corrected):
+    """ar_markers_correction/PointArray of corrected markers (``id``, ``position`` (3,),
+    ``deviation`` (3,)) in ``frame``."""
+    out = PointArray()
+    for marker in corrected:
+        bp = BetterPoints()
+        bp.id = int(marker.id)
+        for field, vec in ((bp.position, marker.position), (bp.deviation, marker.deviation)):
+            field.header.stamp = stamp
+            field.header.frame_id = frame
+            field.point.x, field.point.y, field.point.z = [float(c) for c in vec]
+        out.points.append(bp)
+    return out
+
+
+def markers_from_points(msg, base_frame):
+    """The pipeline's marker list from a PointArray: ``([(id, xy, cov)], [(id, frame)])``;
+    a point whose frame is not ``base_frame`` is left out and reported in the second list."""
+    markers, wrong = [], []
+    for p in msg.points:
+        frame = p.position.header.frame_id.lstrip('/')
+        if frame != base_frame:
+            wrong.append((p.id, frame))
+            continue
+        sx, sy = p.deviation.point.x, p.deviation.point.y
+        markers.append((p.id, [p.position.point.x, p.position.point.y],
+                        np.diag([sx * sx, sy * sy])))
+    return markers, wrong

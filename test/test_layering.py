@@ -1,0 +1,142 @@
+"""The package's layout as a rule: the ROS-free folders import no ROS (at import time or
+lazily in a function), there is no import cycle, setup.py lists every subpackage, and every
+executable of scripts/ is a shim."""
+import ast
+import os
+import re
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+PKG_DIR = os.path.join(ROOT, 'src', 'ar_markers_correction')
+PKG = 'ar_markers_correction'
+#: Subpackages that must run without ROS (numpy, OpenCV, yaml only).
+ROS_FREE = ('filters', 'core', 'vision', 'sim', 'evaluation', 'datasets', 'calibration')
+#: Top-level modules that must run without ROS.
+ROS_FREE_MODULES = ('__init__', 'paths')
+ROS_MODULES = ('rospy', 'rosbag', 'tf2_ros', 'tf', 'rostest', 'roslaunch', 'message_filters',
+               'cv_bridge', 'actionlib', 'dynamic_reconfigure', 'diagnostic_updater')
+
+
+def modules():
+    """``{dotted name: path}`` of every module of the package."""
+    out = {}
+    for dp, _, files in os.walk(PKG_DIR):
+        for f in files:
+            if f.endswith('.py'):
+                rel = os.path.relpath(os.path.join(dp, f), os.path.join(ROOT, 'src'))[:-3]
+                name = rel.replace(os.sep, '.')
+                out[name[:-len('.__init__')] if name.endswith('.__init__') else name] = \
+                    os.path.join(dp, f)
+    return out
+
+
+def imports(name, path):
+    """Every module ``name`` imports, anywhere in the file (absolute dotted names)."""
+    tree = ast.parse(open(path).read(), path)
+    package = name if path.endswith('__init__.py') else name.rpartition('.')[0]
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split('.')
+                base = base[:len(base) - node.level + 1]
+                mod = '.'.join(base + ([node.module] if node.module else []))
+            else:
+                mod = node.module
+            out.add(mod)
+            out.update('%s.%s' % (mod, a.name) for a in node.names)
+    return out
+
+
+def is_ros(mod):
+    top = mod.split('.')[0]
+    return top in ROS_MODULES or top.endswith('_msgs') or top.endswith('_srvs') or \
+        '.msg' in mod or '.srv' in mod or mod.endswith('.msg') or mod.endswith('.srv')
+
+
+def ros_free(name):
+    parts = name.split('.')
+    return (len(parts) >= 2 and parts[1] in ROS_FREE) or (
+        len(parts) == 2 and parts[1] in ROS_FREE_MODULES) or name == PKG
+
+
+def test_the_ros_free_folders_import_no_ros_module():
+    bad = []
+    for name, path in sorted(modules().items()):
+        if ros_free(name):
+            bad += ['%s imports %s' % (name, m) for m in sorted(imports(name, path)) if is_ros(m)]
+    assert not bad, '\n'.join(bad)
+
+
+def test_the_ros_free_folders_import_only_ros_free_package_modules():
+    mods = modules()
+    bad = []
+    for name, path in sorted(mods.items()):
+        if ros_free(name):
+            for m in imports(name, path):
+                if m.startswith(PKG + '.') and m in mods and not ros_free(m):
+                    bad.append('%s imports %s' % (name, m))
+    assert not bad, '\n'.join(bad)
+
+
+def test_the_package_has_no_import_cycle():
+    mods = modules()
+    graph = dict((n, set(m for m in imports(n, p) if m in mods and m != n))
+                 for n, p in mods.items())
+    # a package's __init__ importing its own modules is no cycle of the modules
+    for n in graph:
+        graph[n] = set(m for m in graph[n] if not n.startswith(m + '.'))
+    state, stack, cycles = {}, [], []
+
+    def visit(n):
+        state[n] = 1
+        stack.append(n)
+        for m in sorted(graph[n]):
+            if state.get(m) == 1:
+                cycles.append(stack[stack.index(m):] + [m])
+            elif m not in state:
+                visit(m)
+        stack.pop()
+        state[n] = 2
+    for n in sorted(graph):
+        if n not in state:
+            visit(n)
+    assert not cycles, '\n'.join(' -> '.join(c) for c in cycles)
+
+
+def test_the_checker_sees_a_violation():
+    """The walker itself: a lazy rospy import inside a function is found."""
+    import tempfile
+    with tempfile.NamedTemporaryFile('w', suffix='.py', delete=False) as f:
+        f.write('def f():\n    import rospy\n    from geometry_msgs.msg import Point\n'
+                '    from .. import nodes\n')
+    try:
+        found = imports('ar_markers_correction.core.x', f.name)
+    finally:
+        os.unlink(f.name)
+    assert 'rospy' in found and 'geometry_msgs.msg' in found and is_ros('geometry_msgs.msg')
+    assert 'ar_markers_correction.nodes' in found
+
+
+def test_setup_py_lists_every_subpackage():
+    text = open(os.path.join(ROOT, 'setup.py')).read()
+    listed = set(re.findall(r"'(ar_markers_correction(?:\.\w+)*)'", text))
+    folders = set(n for n, p in modules().items() if p.endswith('__init__.py'))
+    assert listed == folders
+    assert not any(n.split('.')[-1] in ('msg', 'srv') for n in folders)
+
+
+def test_every_script_is_a_shim():
+    scripts = os.path.join(ROOT, 'scripts')
+    long = []
+    for f in sorted(os.listdir(scripts)):
+        path = os.path.join(scripts, f)
+        code = [l for l in open(path).read().splitlines()
+                if l.strip() and not l.lstrip().startswith('#')]
+        tree = ast.parse('\n'.join(code))
+        body = [n for n in tree.body if not (isinstance(n, ast.Expr) and isinstance(
+            getattr(n, 'value', None), (ast.Str, ast.Constant)))]
+        if len(body) > 8 or any(isinstance(n, (ast.FunctionDef, ast.ClassDef)) for n in body):
+            long.append(f)
+    assert not long, 'not a shim: %s' % ', '.join(long)
