@@ -46,8 +46,9 @@ from visualization_msgs.msg import MarkerArray
 
 from ar_markers_correction.msg import BetterPoints, PointArray
 
-from ar_markers_correction.core.calibration import CalibrationModel
-from ar_markers_correction.core.corrector import DEFAULT_ACCEPTED_IDS, MarkerCorrector, REJECTION_REASONS, transform_marker
+from ar_markers_correction.core.calibration_model import CalibrationModel
+from ar_markers_correction.core.corrector import (DEFAULT_ACCEPTED_IDS, MarkerCorrector,
+                                                  REJECTION_REASONS, transform_marker)
 from ar_markers_correction.nodes.ros_util import Diagnostics, DropCounter, get_params
 from ar_markers_correction.core.transforms import quaternion_to_matrix
 
@@ -124,9 +125,9 @@ class CorrectorNode(object):
         except (tf2_ros.LookupException, tf2_ros.ConnectivityException,
                 tf2_ros.ExtrapolationException, tf2_ros.TransformException) as err:
             self.tf_ok = False
+            why = str(err).splitlines()[0] if str(err) else type(err).__name__
             self.drops.count('no_transform', 'no transform %s -> %s at %.3f s yet, frame dropped'
-                             ' (%s)' % (source, self.cfg['target_frame'], stamp.to_sec(),
-                                        str(err).splitlines()[0] if str(err) else type(err).__name__))
+                             ' (%s)' % (source, self.cfg['target_frame'], stamp.to_sec(), why))
             return None
         self.tf_ok = True
         r = tf.transform.rotation

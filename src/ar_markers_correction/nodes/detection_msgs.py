@@ -102,7 +102,8 @@ def markers_from_aruco_ros(msg, frame_id='', marker_size=0.15, classes=None):
         if not all(math.isfinite(float(v)) for v in pos):
             continue
         quat = (q.x, q.y, q.z, q.w)
-        if not all(math.isfinite(float(v)) for v in quat) or sum(float(v) ** 2 for v in quat) < 1e-12:
+        if (not all(math.isfinite(float(v)) for v in quat)
+                or sum(float(v) ** 2 for v in quat) < 1e-12):
             quat = (0.0, 0.0, 0.0, 1.0)
         out.markers.append(make_marker(marker_cls, _Header(h.stamp, frame_id or h.frame_id),
                                        am.id, pos, quat, marker_size))

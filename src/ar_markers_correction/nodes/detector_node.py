@@ -56,7 +56,8 @@ from ar_markers_correction.vision.aruco_detection import (DEFAULT_DICTIONARY, DE
                                                           DEFAULT_MIN_MARKER_DISTANCE_RATE,
                                                           ArucoMarkerDetector, draw_detections)
 from ar_markers_correction.nodes.detection_msgs import markers_from_detections
-from ar_markers_correction.nodes.image_conversion import ImageConversionError, image_to_detector_input, numpy_to_image
+from ar_markers_correction.nodes.image_conversion import (ImageConversionError,
+                                                          image_to_detector_input, numpy_to_image)
 from ar_markers_correction.nodes.ros_util import get_params
 
 DEFAULTS = {
@@ -184,8 +185,8 @@ class ArucoDetectorNode(object):
             return
         if msg.distortion_model not in DISTORTION_MODELS:
             self.errors.drop('bad_camera_info', 'camera_info distortion model %r is not '
-                             'supported (expected %s)' % (msg.distortion_model,
-                                                         ', '.join(DISTORTION_MODELS[:2])))
+                             'supported (expected %s)'
+                             % (msg.distortion_model, ', '.join(DISTORTION_MODELS[:2])))
             return
         D = np.array(msg.D, dtype=float)
         with self.lock:

@@ -82,8 +82,8 @@ def numpy_to_image(img, encoding='bgr8', header=None, msg_cls=None):
                                    % (encoding, ', '.join(sorted(ENCODINGS))))
     a = np.asarray(img)
     ch = ENCODINGS[encoding]
-    if a.dtype != np.uint8 or not ((ch == 1 and a.ndim == 2) or (ch == 3 and a.ndim == 3
-                                                                  and a.shape[2] == 3)):
+    shape_ok = (ch == 1 and a.ndim == 2) or (ch == 3 and a.ndim == 3 and a.shape[2] == 3)
+    if a.dtype != np.uint8 or not shape_ok:
         raise ImageConversionError('array of %s %r cannot be a %s image'
                                    % (a.dtype, a.shape, encoding))
     if msg_cls is None:

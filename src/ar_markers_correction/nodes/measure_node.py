@@ -152,12 +152,11 @@ def build_parser():
     return ap
 
 
-def main(argv=None):
-    """Entry point of scripts/measure_marker; returns the exit status."""
-    if argv is None:
-        argv = sys.argv[1:]
-    ap = build_parser()
-    args = ap.parse_args([a for a in argv if ':=' not in a])   # ROS remappings: for rospy
+def _target(ap, args):
+    """``(x_real, z_real, path, collector)`` of the arguments; the output directory is made.
+
+    Bad arguments end the program through ``ap.error`` (exit status 2).
+    """
     try:
         x_real, z_real, path = measurement_target(args.name, args.x_real, args.z_real,
                                                   args.out_dir)
@@ -171,21 +170,52 @@ def main(argv=None):
     out_dir = os.path.dirname(path)
     if out_dir and not os.path.isdir(out_dir):
         os.makedirs(out_dir)
+    return x_real, z_real, path, collector
 
-    source = args.bag if args.bag else args.topic
+
+def _collect(args, collector, progress):
+    """Feed ``collector`` from the bag or the live topic; ``(frames read, source name)``."""
+    if args.bag:
+        return collect_from_bag(collector, args.bag, args.topic, progress), args.bag
+    import rospy
+    rospy.init_node('measure_marker', anonymous=True)
+    source = rospy.resolve_name(args.topic)     # after remapping
+    return collect_live(collector, source, args.timeout, progress), source
+
+
+def _incomplete(args, collector, frames, source):
+    """Report a collection that ended before its count; True when nothing is to be written
+    (fewer than 2 readings, or no ``--partial``)."""
+    why = ('end of the bag' if args.bag else 'timeout after %g s' % args.timeout)
+    hint = ''
+    if frames == 0:
+        hint = (' No MarkerArray arrived on %s: is the detector running (rostopic hz %s)?'
+                % (source, source))
+    elif collector.n == 0:
+        hint = ' Marker %d was never seen: check --id.' % args.marker_id
+    if not (args.partial and collector.n >= 2):
+        print('measure_marker: %s with %d of %d readings; nothing written.%s'
+              % (why, collector.n, args.count, hint), file=sys.stderr)
+        return True
+    print('measure_marker: %s; --partial: writing %d readings' % (why, collector.n))
+    return False
+
+
+def main(argv=None):
+    """Entry point of scripts/measure_marker; returns the exit status."""
+    if argv is None:
+        argv = sys.argv[1:]
+    ap = build_parser()
+    args = ap.parse_args([a for a in argv if ':=' not in a])   # ROS remappings: for rospy
+    x_real, z_real, path, collector = _target(ap, args)
     print('measure_marker: marker %d at x = %g m, z = %g m: %d readings from %s -> %s'
-          % (args.marker_id, x_real, z_real, args.count, source, path))
+          % (args.marker_id, x_real, z_real, args.count, args.bag if args.bag else args.topic,
+             path))
     progress = None if args.quiet else progress_bar(
         'marker %d (%g, %g)' % (args.marker_id, x_real, z_real), stream=sys.stdout)
     t0 = time.time()
     try:
-        if args.bag:
-            frames = collect_from_bag(collector, args.bag, args.topic, progress)
-        else:
-            import rospy
-            rospy.init_node('measure_marker', anonymous=True)
-            source = rospy.resolve_name(args.topic)     # after remapping
-            frames = collect_live(collector, source, args.timeout, progress)
+        frames, source = _collect(args, collector, progress)
     except (ValueError, IOError, OSError) as e:
         sys.stdout.write('\n')
         print('measure_marker: %s' % e, file=sys.stderr)
@@ -198,19 +228,8 @@ def main(argv=None):
         sys.stdout.write('\n')
     print('measure_marker: %d frames in %.1f s; %s' % (frames, time.time() - t0,
                                                        collector.summary()))
-    if not collector.done:
-        why = ('end of the bag' if args.bag else 'timeout after %g s' % args.timeout)
-        hint = ''
-        if frames == 0:
-            hint = (' No MarkerArray arrived on %s: is the detector running (rostopic hz %s)?'
-                    % (source, source))
-        elif collector.n == 0:
-            hint = ' Marker %d was never seen: check --id.' % args.marker_id
-        if not (args.partial and collector.n >= 2):
-            print('measure_marker: %s with %d of %d readings; nothing written.%s'
-                  % (why, collector.n, args.count, hint), file=sys.stderr)
-            return 1
-        print('measure_marker: %s; --partial: writing %d readings' % (why, collector.n))
+    if not collector.done and _incomplete(args, collector, frames, source):
+        return 1
     row = collector.write(path, x_real, z_real)
     print('xReal\tzReal\tx_mean\tx_stdev\tz_mean\tz_stdev')
     print('%g\t%g\t%.6f\t%.6f\t%.6f\t%.6f' % tuple(row))

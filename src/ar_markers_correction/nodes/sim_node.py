@@ -72,10 +72,14 @@ from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
 from ar_markers_correction.sim import simulator
+from ar_markers_correction.sim.camera_geometry import visibility
+from ar_markers_correction.sim.sensor_model import invert_correction, sigma_model
+from ar_markers_correction.sim.world import WorldError, load_world
 from ar_markers_correction.nodes.image_conversion import numpy_to_image
 from ar_markers_correction.vision.render import MarkerRenderer
 from ar_markers_correction.nodes.ros_util import get_params
-from ar_markers_correction.tools.sim_bag import T0, _detections_msg, _odom_msg, _tf_msg, truth_markers_msg
+from ar_markers_correction.tools.sim_bag import (T0, _detections_msg, _odom_msg, _tf_msg,
+                                                 truth_markers_msg)
 
 DEFAULTS = {
     'world': '',
@@ -120,8 +124,7 @@ def camera_info_msg(camera, header):
 def parked_detections(world, pose, rng, use_noise, use_bias):
     """Detections ``[(id, x, y, z)]`` of a robot standing at ``pose``: the simulator's
     visibility, bias and noise model (:func:`simulator.simulate`'s, without gross errors)."""
-    seen, opt = simulator.visibility(pose, world.camera, world.marker_positions,
-                                     world.marker_normals)
+    seen, opt = visibility(pose, world.camera, world.marker_positions, world.marker_normals)
     idx = np.nonzero(seen)[0]
     if not len(idx):
         return []
@@ -129,12 +132,38 @@ def parked_detections(world, pose, rng, use_noise, use_bias):
     meas = true.copy()
     nm = world.noise
     if use_bias:
-        meas[:, 0], meas[:, 2] = simulator.invert_correction(nm.poly_x, nm.poly_z, true[:, 0],
-                                                             true[:, 2])
+        meas[:, 0], meas[:, 2] = invert_correction(nm.poly_x, nm.poly_z, true[:, 0], true[:, 2])
     if use_noise:
-        meas += rng.standard_normal(meas.shape) * simulator.sigma_model(nm, true)
+        meas += rng.standard_normal(meas.shape) * sigma_model(nm, true)
     ids = world.marker_ids[idx]
     return [(int(i),) + tuple(float(c) for c in p) for i, p in zip(ids, meas)]
+
+
+def check_params(cfg):
+    """The run length ``(laps or None, duration or None)`` of the node's parameters ``cfg``.
+
+    Raises
+    ------
+    ValueError
+        When a parameter is missing or out of range (the message names it).
+    """
+    if not cfg['world']:
+        raise ValueError('parameter ~world is required (a config/worlds/*.yaml file)')
+    if cfg['mode'] not in MODES:
+        raise ValueError('parameter ~mode = %r: expected one of %s'
+                         % (cfg['mode'], ', '.join(MODES)))
+    if cfg['end_action'] not in END_ACTIONS:
+        raise ValueError('parameter ~end_action = %r: expected one of %s'
+                         % (cfg['end_action'], ', '.join(END_ACTIONS)))
+    if not cfg['rate_scale'] > 0.0:
+        raise ValueError('parameter ~rate_scale = %r: expected > 0' % (cfg['rate_scale'],))
+    if cfg['mode'] == 'images' and not cfg['image_rate'] > 0.0:
+        raise ValueError('parameter ~image_rate = %r: expected > 0' % (cfg['image_rate'],))
+    laps = int(cfg['laps']) if int(cfg['laps']) > 0 else None
+    duration = float(cfg['duration']) if cfg['duration'] > 0 else None
+    if laps is None and duration is None:
+        raise ValueError('give ~laps > 0 or ~duration > 0')
+    return laps, duration
 
 
 class SimulatorNode(object):
@@ -142,32 +171,21 @@ class SimulatorNode(object):
 
     def __init__(self):
         self.cfg = cfg = get_params(DEFAULTS)
-        if not cfg['world']:
-            raise ValueError('parameter ~world is required (a config/worlds/*.yaml file)')
-        if cfg['mode'] not in MODES:
-            raise ValueError('parameter ~mode = %r: expected one of %s' % (cfg['mode'], ', '.join(MODES)))
-        if cfg['end_action'] not in END_ACTIONS:
-            raise ValueError('parameter ~end_action = %r: expected one of %s'
-                             % (cfg['end_action'], ', '.join(END_ACTIONS)))
-        if not cfg['rate_scale'] > 0.0:
-            raise ValueError('parameter ~rate_scale = %r: expected > 0' % (cfg['rate_scale'],))
-        self.world = simulator.load_world(cfg['world'])
+        laps, duration = check_params(cfg)
+        self.world = load_world(cfg['world'])
         self.images = cfg['mode'] == 'images'
         if self.images:
-            if not cfg['image_rate'] > 0.0:
-                raise ValueError('parameter ~image_rate = %r: expected > 0' % (cfg['image_rate'],))
             self.world.detection_rate = float(cfg['image_rate'])
-        laps = int(cfg['laps']) if int(cfg['laps']) > 0 else None
-        duration = float(cfg['duration']) if cfg['duration'] > 0 else None
-        if laps is None and duration is None:
-            raise ValueError('give ~laps > 0 or ~duration > 0')
-        self.run = simulator.simulate(self.world, seed=int(cfg['seed']), laps=laps, duration=duration)
+        self.run = simulator.simulate(self.world, seed=int(cfg['seed']), laps=laps,
+                                      duration=duration)
         self.rng = np.random.default_rng(int(cfg['seed']) + 1)
         use_sim_time = bool(rospy.get_param('/use_sim_time', False))
-        self.publish_clock = use_sim_time if cfg['publish_clock'] is None else bool(cfg['publish_clock'])
+        self.publish_clock = (use_sim_time if cfg['publish_clock'] is None
+                              else bool(cfg['publish_clock']))
         if cfg['rate_scale'] != 1.0 and not self.publish_clock:
-            rospy.logwarn('simulator: ~rate_scale %.2f without /clock: stamps run %.2f times faster '
-                          'than the wall clock the other nodes use', cfg['rate_scale'], cfg['rate_scale'])
+            rospy.logwarn('simulator: ~rate_scale %.2f without /clock: stamps run %.2f times '
+                          'faster than the wall clock the other nodes use',
+                          cfg['rate_scale'], cfg['rate_scale'])
         self.t0 = None                     # stamp offset, set at the start
         self.renderer = None
         if self.images:
@@ -175,10 +193,12 @@ class SimulatorNode(object):
                 self.world, scale=float(cfg['image_scale']), noise_sigma=float(cfg['image_noise']),
                 blur_sigma=float(cfg['image_blur']), seed=int(cfg['seed']))
         self.camera_frame = self.world.camera.frame_id
-        self.clock_pub = rospy.Publisher('/clock', Clock, queue_size=10) if self.publish_clock else None
+        self.clock_pub = (rospy.Publisher('/clock', Clock, queue_size=10) if self.publish_clock
+                          else None)
         self.odom_pub = rospy.Publisher('/odom', Odometry, queue_size=50)
         self.tf_pub = rospy.Publisher('/tf', TFMessage, queue_size=50)
-        self.truth_pub = rospy.Publisher('/ground_truth/markers', MarkerArray, queue_size=1, latch=True)
+        self.truth_pub = rospy.Publisher('/ground_truth/markers', MarkerArray, queue_size=1,
+                                         latch=True)
         if self.images:
             self.image_pub = rospy.Publisher('image_raw', Image, queue_size=2)
             self.info_pub = rospy.Publisher('camera_info', CameraInfo, queue_size=2)
@@ -206,7 +226,8 @@ class SimulatorNode(object):
         """Publish the start time on /clock while waiting for the subscribers."""
         end = time.time() + float(self.cfg['wait_timeout'])
         while not rospy.is_shutdown() and self.cfg['wait_for_subscribers']:
-            if self.odom_pub.get_num_connections() > 0 and self.camera_pub.get_num_connections() > 0:
+            if (self.odom_pub.get_num_connections() > 0
+                    and self.camera_pub.get_num_connections() > 0):
                 break
             if time.time() > end:
                 rospy.logwarn('simulator: no subscriber on %s or %s after %.0f s: starting anyway',
@@ -294,7 +315,6 @@ class SimulatorNode(object):
         scale = float(self.cfg['rate_scale'])
         wall0 = time.time()
         done_logged = False
-        nm = self.world.noise
         for t, kind, i in self._events():
             if rospy.is_shutdown():
                 break
@@ -338,7 +358,7 @@ def main():
     rospy.init_node('simulator')
     try:
         node = SimulatorNode()
-    except (ValueError, IOError, OSError, simulator.WorldError) as err:
+    except (ValueError, IOError, OSError, WorldError) as err:
         rospy.logfatal('simulator: %s', err)
         raise SystemExit(1)
     node.spin()

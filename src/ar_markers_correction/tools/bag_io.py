@@ -128,8 +128,36 @@ def read_run(path, trajectory_topics, map_topics=()):
         When the bag cannot be read, or a wanted topic has a type this reader does not know.
     """
     topics = bag_topics(path)
-    tracks, last = {}, {}
-    by_topic = {}
+    tracks, by_topic = _route_topics(path, topics, trajectory_topics, map_topics)
+    last = {}
+    try:
+        with rosbag.Bag(path, 'r') as bag:
+            for topic, msg, _ in bag.read_messages(topics=sorted(by_topic)):
+                for kind, name in by_topic[topic]:
+                    if kind == 'track':
+                        _add_pose(tracks[name], msg)
+                    else:
+                        last[name] = msg
+    except (IOError, OSError, rosbag.ROSBagException) as err:
+        raise BagReadError('%s: cannot read the bag (%s)' % (path, err))
+    out = {'path': path, 'topics': dict((k, [v[0], v[1]]) for k, v in topics.items())}
+    for name in trajectory_topics:
+        out[name] = _finish_track(tracks[name]) if name in tracks else None
+    for name, topic in dict(map_topics).items():
+        _put_map(out, name, last.get(name), topics[topic][0] if topic in topics else None)
+    return out
+
+
+def _route_topics(path, topics, trajectory_topics, map_topics):
+    """The empty tracks ``{name: track}`` of :func:`read_run` and, per topic in the bag, what
+    reads it: ``{topic: [('track' or 'map', name), ...]}``.
+
+    Raises
+    ------
+    BagReadError
+        When a wanted topic has a type this reader does not know.
+    """
+    tracks, by_topic = {}, {}
     for name, topic in dict(trajectory_topics).items():
         if topic in topics:
             msg_type = topics[topic][0]
@@ -145,31 +173,20 @@ def read_run(path, trajectory_topics, map_topics=()):
                 raise BagReadError('%s: topic %s is a %s, expected one of %s' % (
                     path, topic, msg_type, ', '.join(MAP_TYPES)))
             by_topic.setdefault(topic, []).append(('map', name))
-    try:
-        with rosbag.Bag(path, 'r') as bag:
-            for topic, msg, _ in bag.read_messages(topics=sorted(by_topic)):
-                for kind, name in by_topic[topic]:
-                    if kind == 'track':
-                        _add_pose(tracks[name], msg)
-                    else:
-                        last[name] = msg
-    except (IOError, OSError, rosbag.ROSBagException) as err:
-        raise BagReadError('%s: cannot read the bag (%s)' % (path, err))
-    out = {'path': path, 'topics': dict((k, [v[0], v[1]]) for k, v in topics.items())}
-    for name in trajectory_topics:
-        out[name] = _finish_track(tracks[name]) if name in tracks else None
-    for name, topic in dict(map_topics).items():
-        msg = last.get(name)
-        if msg is None:
-            out[name] = out[name + '_stamp'] = out[name + '_type'] = None
-            continue
-        msg_type = topics[topic][0]
-        out[name + '_type'] = msg_type
-        if msg_type == 'ar_markers_correction/LandmarkArray':
-            out[name] = _landmarks(msg)
-            out[name + '_stamp'] = msg.header.stamp.to_sec()
-        else:
-            out[name] = _marker_positions(msg)
-            out[name + '_stamp'] = (msg.markers[0].header.stamp.to_sec() if msg.markers
-                                    else None)
-    return out
+    return tracks, by_topic
+
+
+def _put_map(out, name, msg, msg_type):
+    """Set ``out[name]``, ``out[name + '_stamp']`` and ``out[name + '_type']`` from the last
+    map message ``msg`` of type ``msg_type`` (all None when ``msg`` is None)."""
+    if msg is None:
+        out[name] = out[name + '_stamp'] = out[name + '_type'] = None
+        return
+    out[name + '_type'] = msg_type
+    if msg_type == 'ar_markers_correction/LandmarkArray':
+        out[name] = _landmarks(msg)
+        out[name + '_stamp'] = msg.header.stamp.to_sec()
+    else:
+        out[name] = _marker_positions(msg)
+        out[name + '_stamp'] = (msg.markers[0].header.stamp.to_sec() if msg.markers
+                                else None)

@@ -19,6 +19,7 @@ RECORD_TOPICS = ['/odom', '/odomNoise', '/turtlebotEKF/pose', '/turtlebotEKF/pat
 
 
 def free_port():
+    """A TCP port free on 127.0.0.1 now (for a private roscore)."""
     s = socket.socket()
     s.bind(('127.0.0.1', 0))
     port = s.getsockname()[1]
@@ -62,6 +63,65 @@ def _wait_for_nodes(env, names, timeout=30.0):
     return False
 
 
+def _replay_env(port, log_dir):
+    """The environment of a replay's processes: its own master on ``port``, logs in
+    ``log_dir``, /usr/bin first on PATH."""
+    env = dict(os.environ)
+    env['ROS_MASTER_URI'] = 'http://127.0.0.1:%d' % port
+    env['ROS_HOSTNAME'] = '127.0.0.1'
+    env.pop('ROS_IP', None)
+    env['ROS_HOME'] = os.path.join(log_dir, 'ros_home')
+    env['PATH'] = '/usr/bin:' + env.get('PATH', '')
+    return env
+
+
+def _play(start, log_dir, in_bag, rate, progress, duration, rec):
+    """Play ``in_bag`` (``rosbag play --clock``) to its end while ``rec`` records.
+
+    ``start(name, cmd)`` starts a process; ``progress`` is called about once a second.
+
+    Raises
+    ------
+    RuntimeError
+        When the recorder dies or ``rosbag play`` fails.
+    """
+    play = start('play', ['rosbag', 'play', '--clock', '-q', '-r', str(rate), in_bag])
+    t0 = time.time()
+    while play.poll() is None:
+        time.sleep(1.0)
+        if progress is not None and duration:
+            progress(min(1.0, (time.time() - t0) * rate / duration))
+        if rec.poll() is not None:
+            raise RuntimeError('rosbag record died (see %s/record.log)' % log_dir)
+    if play.returncode != 0:
+        raise RuntimeError('rosbag play failed (see %s/play.log)' % log_dir)
+
+
+def _start_system(start, env, port, log_dir, args):
+    """Start ``roscore`` on ``port``, set ``/use_sim_time`` and start ``corrector.launch`` with
+    ``args``; returns when its nodes are up.
+
+    ``start(name, cmd)`` starts a process.
+
+    Raises
+    ------
+    RuntimeError
+        When the master or the launch's nodes do not come up.
+    """
+    start('roscore', ['roscore', '-p', str(port)])
+    if not _wait_for_master(env):
+        raise RuntimeError('roscore on port %d did not come up (see %s)' % (port, log_dir))
+    subprocess.check_call(['rosparam', 'set', '/use_sim_time', 'true'], env=env)
+    start('launch', ['roslaunch', 'ar_markers_correction', 'corrector.launch']
+          + ['%s:=%s' % kv for kv in sorted(args.items())])
+    nodes = ['/ar_marker_corrector', '/turtlebotEKF']
+    if args.get('noise', 'true') != 'false':
+        nodes.append('/odomNoise')
+    if not _wait_for_nodes(env, nodes):
+        raise RuntimeError('corrector.launch did not start %s (see %s/launch.log)'
+                           % (nodes, log_dir))
+
+
 def replay(in_bag, out_bag, launch_args=None, rate=1.0, log_dir=None, progress=None,
            duration=None, topics=None):
     """Replay ``in_bag`` through ``corrector.launch`` and record ``topics`` to ``out_bag``.
@@ -85,12 +145,7 @@ def replay(in_bag, out_bag, launch_args=None, rate=1.0, log_dir=None, progress=N
     """
     log_dir = log_dir or os.path.dirname(os.path.abspath(out_bag))
     port = free_port()
-    env = dict(os.environ)
-    env['ROS_MASTER_URI'] = 'http://127.0.0.1:%d' % port
-    env['ROS_HOSTNAME'] = '127.0.0.1'
-    env.pop('ROS_IP', None)
-    env['ROS_HOME'] = os.path.join(log_dir, 'ros_home')
-    env['PATH'] = '/usr/bin:' + env.get('PATH', '')
+    env = _replay_env(port, log_dir)
     args = {'use_sim_time': 'true', 'rviz': 'false'}
     args.update(dict((k, str(v)) for k, v in (launch_args or {}).items()))
     procs = []
@@ -105,31 +160,11 @@ def replay(in_bag, out_bag, launch_args=None, rate=1.0, log_dir=None, progress=N
 
     t_start = time.time()
     try:
-        start('roscore', ['roscore', '-p', str(port)])
-        if not _wait_for_master(env):
-            raise RuntimeError('roscore on port %d did not come up (see %s)' % (port, log_dir))
-        subprocess.check_call(['rosparam', 'set', '/use_sim_time', 'true'], env=env)
-        start('launch', ['roslaunch', 'ar_markers_correction', 'corrector.launch']
-              + ['%s:=%s' % kv for kv in sorted(args.items())])
-        nodes = ['/ar_marker_corrector', '/turtlebotEKF']
-        if args.get('noise', 'true') != 'false':
-            nodes.append('/odomNoise')
-        if not _wait_for_nodes(env, nodes):
-            raise RuntimeError('corrector.launch did not start %s (see %s/launch.log)'
-                               % (nodes, log_dir))
+        _start_system(start, env, port, log_dir, args)
         rec = start('record', ['rosbag', 'record', '-O', out_bag, '__name:=demo_record']
                     + list(topics or RECORD_TOPICS))
         time.sleep(1.5)
-        play = start('play', ['rosbag', 'play', '--clock', '-q', '-r', str(rate), in_bag])
-        t0 = time.time()
-        while play.poll() is None:
-            time.sleep(1.0)
-            if progress is not None and duration:
-                progress(min(1.0, (time.time() - t0) * rate / duration))
-            if rec.poll() is not None:
-                raise RuntimeError('rosbag record died (see %s/record.log)' % log_dir)
-        if play.returncode != 0:
-            raise RuntimeError('rosbag play failed (see %s/play.log)' % log_dir)
+        _play(start, log_dir, in_bag, rate, progress, duration, rec)
         time.sleep(1.5)   # let the last messages reach the recorder
     finally:
         for p in reversed(procs):

@@ -38,7 +38,8 @@ __all__ = [
     'DEFAULT_DICTIONARY', 'DEFAULT_MARKER_SIZE', 'CORNER_REFINEMENTS', 'ArucoApiError',
     'aruco_module', 'has_detector_class', 'get_dictionary', 'dictionary_name',
     'DEFAULT_MIN_MARKER_DISTANCE_RATE', 'detector_parameters', 'generate_marker_image',
-    'refine_quad', 'marker_bits', 'read_bits', 'CodeBook', 'marker_object_points', 'solve_marker_pose',
+    'refine_quad', 'marker_bits', 'read_bits', 'CodeBook', 'marker_object_points',
+    'solve_marker_pose',
     'DetectionResult', 'ArucoMarkerDetector', 'draw_detections', 'rvec_to_matrix',
     'rvec_to_quaternion', 'matrix_to_quaternion', 'camera_matrix',
 ]
@@ -103,7 +104,8 @@ def get_dictionary(dictionary=DEFAULT_DICTIONARY):
         if not key.startswith('DICT_'):
             key = 'DICT_' + key
         if key not in names:
-            raise ValueError('unknown ArUco dictionary %r; known: %s' % (dictionary, ', '.join(names)))
+            raise ValueError('unknown ArUco dictionary %r; known: %s'
+                             % (dictionary, ', '.join(names)))
         ident = int(getattr(aruco, key))
     else:
         ident = int(dictionary)
@@ -188,7 +190,8 @@ def generate_marker_image(dictionary, marker_id, pixels, border=0):
     d = get_dictionary(dictionary)
     n_markers = int(d.bytesList.shape[0])
     if not 0 <= int(marker_id) < n_markers:
-        raise ValueError('marker id %r is outside the dictionary (0 .. %d)' % (marker_id, n_markers - 1))
+        raise ValueError('marker id %r is outside the dictionary (0 .. %d)'
+                         % (marker_id, n_markers - 1))
     cells = int(d.markerSize) + 2
     if int(pixels) < cells:
         raise ValueError('marker image of %r px is smaller than its %d cells' % (pixels, cells))
@@ -238,7 +241,10 @@ def solve_marker_pose(corners, marker_size, K, D=None):
     obj = marker_object_points(marker_size)
     img = np.asarray(corners, dtype=np.float64).reshape(4, 1, 2)
     K = np.asarray(K, dtype=np.float64).reshape(3, 3)
-    D = np.zeros(5) if D is None or len(np.ravel(D)) == 0 else np.asarray(D, dtype=np.float64).ravel()
+    if D is None or len(np.ravel(D)) == 0:
+        D = np.zeros(5)
+    else:
+        D = np.asarray(D, dtype=np.float64).ravel()
     try:
         ok, rvec, tvec = cv2.solvePnP(obj.reshape(4, 1, 3), img, K, D, flags=_PNP_FLAG)
     except cv2.error:
@@ -320,40 +326,12 @@ def refine_quad(gray, quad, cells, window=0.9, min_step=2.0):
     lines, strengths = [], []
     side = np.mean([np.hypot(*(quad[(i + 1) % 4] - quad[i])) for i in range(4)])
     cell = side / float(cells)
-    step = 0.25
     for i in range(4):
-        a, b = quad[i], quad[(i + 1) % 4]
-        length = float(np.hypot(*(b - a)))
-        if length < 4.0:
+        fit = _edge_line(gray, quad[i], quad[(i + 1) % 4], centre, cells, window, min_step)
+        if fit is None:
             return quad, 0.0
-        u = (b - a) / length
-        n = np.array([u[1], -u[0]])
-        if np.dot(n, 0.5 * (a + b) - centre) < 0.0:
-            n = -n                                # outwards
-        half = max(1.5, window * length / float(cells))
-        k = int(np.clip(length / 1.5, 6, 40))
-        ts = np.linspace(0.12, 0.88, k)
-        ss = np.arange(-half, half + 1e-9, step)
-        pts = a[None, :] + ts[:, None] * (b - a)[None, :]
-        P = pts[:, None, :] + ss[None, :, None] * n[None, None, :]
-        mx = P[..., 0].astype(np.float32)
-        my = P[..., 1].astype(np.float32)
-        vals = cv2.remap(gray, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        vals = vals.astype(float)
-        d = np.diff(vals, axis=1)                 # rise between ss[j] and ss[j + 1]
-        j = np.argmax(d, axis=1)
-        dmax = d[np.arange(k), j]
-        s_edge = np.empty(k)
-        for r in range(k):
-            s_edge[r] = _half_rise(ss, vals[r], d[r], int(j[r]))
-        good = dmax >= min_step
-        if good.sum() < max(3, k // 2):
-            return quad, 0.0
-        e = pts[good] + s_edge[good, None] * n[None, :]
-        m = e.mean(axis=0)
-        _, _, vt = np.linalg.svd(e - m)
-        lines.append((m, vt[0]))
-        strengths.append(float(np.mean(dmax[good])) / step)
+        lines.append(fit[0])
+        strengths.append(fit[1])
     out = np.empty((4, 2))
     for i in range(4):
         p = _line_intersection(lines[i - 1][0], lines[i - 1][1], lines[i][0], lines[i][1])
@@ -365,6 +343,51 @@ def refine_quad(gray, quad, cells, window=0.9, min_step=2.0):
     if np.any(out < -1.0) or np.any(out[:, 0] > w) or np.any(out[:, 1] > h):
         return quad, 0.0
     return out, float(np.mean(strengths))
+
+
+def _edge_line(gray, a, b, centre, cells, window, min_step, step=0.25):
+    """The outer black edge along the side ``a → b`` of a candidate (see :func:`refine_quad`).
+
+    Profiles on the side's outward normal, ``step`` px apart over ``±window`` cells; on each,
+    the steepest rise at its mid-level crossing (:func:`_half_rise`).
+
+    Returns
+    -------
+    ((point (2,), direction (2,)), strength) or None
+        The total-least-squares line through the edge points and the mean rise of the
+        profiles that found one (grey levels per px); None when the side is shorter than 4 px
+        or fewer than ``max(3, profiles // 2)`` profiles rise by ``min_step`` or more.
+    """
+    length = float(np.hypot(*(b - a)))
+    if length < 4.0:
+        return None
+    u = (b - a) / length
+    n = np.array([u[1], -u[0]])
+    if np.dot(n, 0.5 * (a + b) - centre) < 0.0:
+        n = -n                                # outwards
+    half = max(1.5, window * length / float(cells))
+    k = int(np.clip(length / 1.5, 6, 40))
+    ts = np.linspace(0.12, 0.88, k)
+    ss = np.arange(-half, half + 1e-9, step)
+    pts = a[None, :] + ts[:, None] * (b - a)[None, :]
+    P = pts[:, None, :] + ss[None, :, None] * n[None, None, :]
+    mx = P[..., 0].astype(np.float32)
+    my = P[..., 1].astype(np.float32)
+    vals = cv2.remap(gray, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    vals = vals.astype(float)
+    d = np.diff(vals, axis=1)                 # rise between ss[j] and ss[j + 1]
+    j = np.argmax(d, axis=1)
+    dmax = d[np.arange(k), j]
+    s_edge = np.empty(k)
+    for r in range(k):
+        s_edge[r] = _half_rise(ss, vals[r], d[r], int(j[r]))
+    good = dmax >= min_step
+    if good.sum() < max(3, k // 2):
+        return None
+    e = pts[good] + s_edge[good, None] * n[None, :]
+    m = e.mean(axis=0)
+    _, _, vt = np.linalg.svd(e - m)
+    return (m, vt[0]), float(np.mean(dmax[good])) / step
 
 
 def marker_bits(dictionary, marker_id):
@@ -388,8 +411,8 @@ def read_bits(gray, quad, cells, px_per_cell=8):
     sq = cv2.warpPerspective(gray, H, (n, n), flags=cv2.INTER_LINEAR,
                              borderMode=cv2.BORDER_REPLICATE)
     q = px_per_cell // 4
-    means = sq.reshape(cells, px_per_cell, cells, px_per_cell)[:, q:px_per_cell - q, :,
-                                                              q:px_per_cell - q].mean(axis=(1, 3))
+    inner = slice(q, px_per_cell - q)
+    means = sq.reshape(cells, px_per_cell, cells, px_per_cell)[:, inner, :, inner].mean(axis=(1, 3))
     lo, hi = np.percentile(means, 10), np.percentile(means, 90)
     return means > 0.5 * (lo + hi), float(hi - lo)
 
@@ -439,7 +462,8 @@ class CodeBook(object):
             errs = np.sum(self.codes != np.rot90(inner, k).ravel()[None, :], axis=1)
             cand = np.nonzero(errs <= self.max_errors)[0]
             for i in cand:
-                key = (int(errs[i]), 0 if prefer is not None and int(i) == int(prefer) else 1, int(i), k)
+                preferred = prefer is not None and int(i) == int(prefer)
+                key = (int(errs[i]), 0 if preferred else 1, int(i), k)
                 if best is None or key < best:
                     best = key
         if best is None:
@@ -570,8 +594,8 @@ class ArucoMarkerDetector(object):
         else:
             corners, ids, rejected = aruco_module().detectMarkers(
                 gray, self.dictionary, parameters=self.parameters)
-        rejected = [] if rejected is None else [np.asarray(c, dtype=float).reshape(4, 2)
-                                                 for c in rejected]
+        rejected = ([] if rejected is None
+                    else [np.asarray(c, dtype=float).reshape(4, 2) for c in rejected])
         ids = np.zeros(0, dtype=int) if ids is None else np.asarray(ids, dtype=int).reshape(-1)
         corners = np.array([np.asarray(c, dtype=float).reshape(4, 2) for c in corners]
                            ).reshape(-1, 4, 2)

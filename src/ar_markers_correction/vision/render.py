@@ -9,10 +9,10 @@ grey background. No walls, floor, lighting or occlusion by obstacles; markers oc
 other (painter's order: the farthest first).
 
 Geometry, for a robot pose ``[x, y, yaw]`` and the world's camera mount
-(:func:`simulator.camera_mount_matrix`, the same the simulator's detections use): the tile's
-corners are put into the optical frame with :func:`simulator.optical_positions`, projected
-with ``K`` (zero distortion, the thesis' calibration), and the marker texture is drawn with
-``cv2.warpPerspective`` through the homography from texture pixels to image pixels (pixel
+(:func:`sim.camera_geometry.camera_mount_matrix`, the same the simulator's detections use): the
+tile's corners are put into the optical frame with :func:`sim.camera_geometry.optical_positions`,
+projected with ``K`` (zero distortion, the thesis' calibration), and the marker texture is drawn
+with ``cv2.warpPerspective`` through the homography from texture pixels to image pixels (pixel
 centres at integer coordinates, so texture pixel ``(-0.5, -0.5)`` is the tile's top-left
 corner). Each texture is generated with :func:`aruco_detection.generate_marker_image` at a
 resolution near the marker's projected size (a power-of-two cell size from 2 to 64 px), so
@@ -28,7 +28,7 @@ the same images).
 
 Examples
 --------
->>> world = simulator.load_world('config/worlds/gazebo_sim.yaml')   # doctest: +SKIP
+>>> world = load_world('config/worlds/gazebo_sim.yaml')   # doctest: +SKIP
 >>> r = MarkerRenderer.from_world(world, scale=0.5)                  # doctest: +SKIP
 >>> bgr = r.render([1.6, 0.3, 0.0])                                  # doctest: +SKIP
 """
@@ -37,8 +37,10 @@ import math
 import cv2
 import numpy as np
 
-from ar_markers_correction.sim import simulator
-from ar_markers_correction.vision.aruco_detection import DEFAULT_DICTIONARY, DEFAULT_MARKER_SIZE, generate_marker_image, get_dictionary
+from ar_markers_correction.sim.camera_geometry import camera_position, optical_positions
+from ar_markers_correction.sim.world import CameraModel
+from ar_markers_correction.vision.aruco_detection import (DEFAULT_DICTIONARY, DEFAULT_MARKER_SIZE,
+                                                          generate_marker_image, get_dictionary)
 
 __all__ = ['SPEC_FX', 'SPEC_FY', 'SPEC_CX', 'SPEC_CY', 'SPEC_WIDTH', 'SPEC_HEIGHT',
            'BORDER_FRACTION', 'PinholeCamera', 'MarkerRenderer']
@@ -110,9 +112,9 @@ class MarkerRenderer(object):
 
     Parameters
     ----------
-    markers : list of simulator.Marker
+    markers : list of sim.world.Marker
         Id, centre ``(x, y, z)`` and face yaw ``facing`` of each marker, world frame.
-    mount : simulator.CameraModel
+    mount : sim.world.CameraModel
         The camera mount on ``base_link`` (only ``mount_xyz``, ``mount_rpy`` are used; the
         field-of-view limits of the detection model are not: the image decides).
     camera : PinholeCamera
@@ -139,7 +141,7 @@ class MarkerRenderer(object):
                  marker_size=DEFAULT_MARKER_SIZE, border_fraction=BORDER_FRACTION, background=128,
                  noise_sigma=0.0, blur_sigma=0.0, seed=None, near=0.05):
         self.markers = list(markers)
-        self.mount = mount if mount is not None else simulator.CameraModel()
+        self.mount = mount if mount is not None else CameraModel()
         self.camera = camera if camera is not None else PinholeCamera.spec()
         self.dictionary = get_dictionary(dictionary)
         self.marker_size = float(marker_size)
@@ -189,7 +191,7 @@ class MarkerRenderer(object):
     def marker_corners_image(self, pose, marker):
         """Image corners (4, 2) of the black square of ``marker`` (ArUco's corner order), px;
         None when it is not in front of the camera. For tests: what a perfect detector finds."""
-        p = simulator.optical_positions(pose, self.mount, self.tile_corners_world(marker, self.marker_size))
+        p = optical_positions(pose, self.mount, self.tile_corners_world(marker, self.marker_size))
         if np.any(p[:, 2] < self.near):
             return None
         return self.camera.project(p)
@@ -207,12 +209,12 @@ class MarkerRenderer(object):
     def visible(self, pose):
         """``[(depth, marker, optical corners (4, 3))]`` of the markers that would be drawn,
         farthest first."""
-        cam = simulator.camera_position(pose, self.mount)
+        cam = camera_position(pose, self.mount)
         out = []
         for m in self.markers:
             if float(np.dot(m.normal, cam - m.position)) <= 0.0:
                 continue                          # seen from behind (or edge-on)
-            p = simulator.optical_positions(pose, self.mount, self.tile_corners_world(m))
+            p = optical_positions(pose, self.mount, self.tile_corners_world(m))
             if np.any(p[:, 2] < self.near):
                 continue
             out.append((float(np.mean(p[:, 2])), m, p))
@@ -244,7 +246,7 @@ class MarkerRenderer(object):
             b = 0.5 * (n - self._cells * cell_px)
             src = np.array([[b - 0.5, b - 0.5], [n - b - 0.5, b - 0.5], [n - b - 0.5, n - b - 0.5],
                             [b - 0.5, n - b - 0.5]], dtype=np.float32)
-            square = cam.project(simulator.optical_positions(
+            square = cam.project(optical_positions(
                 pose, self.mount, self.tile_corners_world(m, self.marker_size)))
             H = cv2.getPerspectiveTransform(src, (square - [x0, y0]).astype(np.float32))
             size = (x1 - x0, y1 - y0)
@@ -256,7 +258,8 @@ class MarkerRenderer(object):
                                         flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
                                         borderValue=0.0)
             roi = img[y0:y1, x0:x1].astype(np.float32)
-            img[y0:y1, x0:x1] = np.clip(np.rint(roi * (1.0 - alpha) + color), 0, 255).astype(np.uint8)
+            blended = np.rint(roi * (1.0 - alpha) + color)
+            img[y0:y1, x0:x1] = np.clip(blended, 0, 255).astype(np.uint8)
         return img
 
     def degrade(self, img):
@@ -265,7 +268,8 @@ class MarkerRenderer(object):
         if self.blur_sigma > 0.0:
             out = cv2.GaussianBlur(out, (0, 0), self.blur_sigma)
         if self.noise_sigma > 0.0:
-            noisy = out.astype(np.float32) + self._noise_field(out.shape) * np.float32(self.noise_sigma)
+            noise = self._noise_field(out.shape) * np.float32(self.noise_sigma)
+            noisy = out.astype(np.float32) + noise
             out = np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
         return out
 
