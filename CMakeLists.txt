@@ -42,6 +42,7 @@ catkin_install_python(PROGRAMS
   scripts/measure_marker
   scripts/mrclam_to_bag
   scripts/odomNoise.py
+  scripts/options_doc
   scripts/run_offline
   scripts/simulate_bag
   scripts/simulator_node.py

@@ -19,13 +19,15 @@ from ar_markers_correction.paths import share_path
 def nodes():
     """``[(node, config file, [tables])]`` of every node with an options table."""
     from ar_markers_correction.core import odom_noise, pipeline
-    from ar_markers_correction.nodes import ekf_node
+    from ar_markers_correction.nodes import corrector_node, detector_node, ekf_node
     from ar_markers_correction.nodes.odom_noise_node import OPTIONS as ODOM_NOISE_NODE
     return [
         ('turtlebotEKF.py (turtlebotEKF)', 'config/ekf.yaml',
          [ekf_node.NODE_OPTIONS] + _split(pipeline.OPTIONS)),
         ('odomNoise.py (odomNoise)', 'config/odom_noise.yaml',
          [odom_noise.OPTIONS, ODOM_NOISE_NODE]),
+        ('dataGetter.py (ar_marker_corrector)', 'config/corrector.yaml', [corrector_node.OPTIONS]),
+        ('aruco_detector.py (ar_detector)', 'config/detector.yaml', [detector_node.OPTIONS]),
     ]
 
 
