@@ -28,7 +28,8 @@ from rosgraph_msgs.msg import Log
 from sensor_msgs.msg import Image
 from visualization_msgs.msg import MarkerArray
 
-from ar_markers_correction.sim import simulator as sim
+from ar_markers_correction.sim.camera_geometry import camera_position, optical_positions
+from ar_markers_correction.sim.world import CameraModel, Marker
 from ar_markers_correction.nodes.image_conversion import numpy_to_image
 from ar_markers_correction.vision.render import MarkerRenderer, PinholeCamera
 from ar_markers_correction.nodes.sim_node import camera_info_msg
@@ -37,16 +38,16 @@ from rostest_helpers import wait_for_publisher_connections, wait_for_subscriber_
 NODE = '/ar_detector'
 IMAGE, INFO, OUT, DEBUG = ('/test_cam/image_raw', '/test_cam/camera_info',
                            '/ar_detector/ar_markers', '/ar_detector/debug_image')
-MOUNT = sim.CameraModel()
+MOUNT = CameraModel()
 POSE = np.zeros(3)
 CAM = PinholeCamera.spec(0.5)
 
 
 def place(marker_id, rng, bearing_deg):
-    c = sim.camera_position(POSE, MOUNT)
+    c = camera_position(POSE, MOUNT)
     b = math.radians(bearing_deg)
     p = c + np.array([rng * math.cos(b), rng * math.sin(b), 0.05])
-    return sim.Marker(marker_id, p[0], p[1], p[2], math.pi + b)
+    return Marker(marker_id, p[0], p[1], p[2], math.pi + b)
 
 
 def node_subscribes_image():
@@ -125,7 +126,7 @@ class TestDetectorNode(unittest.TestCase):
         self.wait_output(1)
         self.send(self.image, 'bgr8', 104.0)
         self.wait_output(2)
-        truth = dict((m.id, sim.optical_positions(POSE, MOUNT, m.position[None])[0])
+        truth = dict((m.id, optical_positions(POSE, MOUNT, m.position[None])[0])
                      for m in self.markers)
         with self.lock:
             outs = list(self.outputs)

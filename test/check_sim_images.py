@@ -27,7 +27,7 @@ import rostest
 from nav_msgs.msg import Odometry
 from visualization_msgs.msg import MarkerArray
 
-from ar_markers_correction.sim import simulator
+from ar_markers_correction.sim.world import load_world
 from ar_markers_correction.msg import LandmarkArray, PointArray
 from ar_markers_correction.tools.sim_bag import T0
 from ar_markers_correction.core.transforms import quaternion_to_yaw
@@ -99,7 +99,7 @@ class TestSimImages(unittest.TestCase):
             return key * 1e-9, self.truth[key]
 
     def test_pipeline_from_images(self):
-        world = simulator.load_world(rospy.get_param('~world'))
+        world = load_world(rospy.get_param('~world'))
         duration = float(rospy.get_param('~duration'))
         tol_xy = float(rospy.get_param('~position_tolerance'))
         tol_yaw = float(rospy.get_param('~yaw_tolerance'))

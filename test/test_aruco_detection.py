@@ -25,13 +25,15 @@ if not hasattr(cv2, 'aruco'):
     pytest.skip('this OpenCV has no aruco module', allow_module_level=True)
 
 from ar_markers_correction.vision import aruco_detection as ad  # noqa: E402
-from ar_markers_correction.sim import simulator as sim  # noqa: E402
+from ar_markers_correction.sim.camera_geometry import (camera_position,  # noqa: E402
+                                                       optical_positions)
+from ar_markers_correction.sim.world import CameraModel, Marker  # noqa: E402
 from ar_markers_correction.vision.render import MarkerRenderer, PinholeCamera  # noqa: E402
 from ar_markers_correction.core.transforms import quaternion_to_matrix  # noqa: E402
 
-MOUNT = sim.CameraModel()
+MOUNT = CameraModel()
 POSE = np.zeros(3)
-CAM0 = sim.camera_position(POSE, MOUNT)
+CAM0 = camera_position(POSE, MOUNT)
 RANGES = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5)
 BEARINGS_DEG = (-31, -20, -10, 0, 10, 20, 31)
 YAWS_DEG = (-40, 0, 40)
@@ -43,7 +45,7 @@ def place(marker_id, rng, bearing_deg, yaw_deg=0.0, dz=0.05):
     it, facing the camera turned by ``yaw_deg``."""
     b = math.radians(bearing_deg)
     c = CAM0 + np.array([rng * math.cos(b), rng * math.sin(b), dz])
-    return sim.Marker(marker_id, c[0], c[1], c[2], math.pi + b + math.radians(yaw_deg))
+    return Marker(marker_id, c[0], c[1], c[2], math.pi + b + math.radians(yaw_deg))
 
 
 def fully_in_image(renderer, marker, margin=3.0):
@@ -70,7 +72,7 @@ def sweep(scale, ranges):
                 if res.ids.tolist() != [20]:
                     misses.append((r, b, yaw, res.ids.tolist()))
                     continue
-                truth = sim.optical_positions(POSE, MOUNT, m.position[None])[0]
+                truth = optical_positions(POSE, MOUNT, m.position[None])[0]
                 err = 100.0 * np.linalg.norm(res.tvecs[0] - truth) / np.linalg.norm(truth)
                 worst[r] = max(worst.get(r, 0.0), err)
     print('\n%dx%d, %d views: worst error %% of range: %s' % (
@@ -146,7 +148,7 @@ def test_noise_and_blur_still_detect_at_moderate_range():
         assert np.std(img[:20, :20].astype(float)) > 3.0            # the noise is there
         res = det.detect(img)
         assert res.ids.tolist() == [22], (r, b)
-        truth = sim.optical_positions(POSE, MOUNT, m.position[None])[0]
+        truth = optical_positions(POSE, MOUNT, m.position[None])[0]
         assert np.linalg.norm(res.tvecs[0] - truth) < 0.03 * r
 
 

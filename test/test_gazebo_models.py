@@ -1,6 +1,7 @@
-"""Tests of the Gazebo tag models and worlds (ar_markers_correction.sim.gazebo_models, thesis §13.4):
-the textures decode to their ids, the XML parses, the box is the thesis' and each world places
-every marker of its YAML at its position, height and facing."""
+"""Tests of the Gazebo tag models and worlds (ar_markers_correction.sim.gazebo_models, thesis §13.4)
+and of their command line (ar_markers_correction.tools.generate_aruco_models): the textures decode
+to their ids, the XML parses, the box is the thesis' and each world places every marker of its YAML
+at its position, height and facing."""
 
 import glob
 import math
@@ -16,7 +17,8 @@ cv2 = pytest.importorskip('cv2')
 
 from ar_markers_correction.sim import gazebo_models as gm  # noqa: E402
 from ar_markers_correction.core.transforms import rpy_matrix  # noqa: E402
-from ar_markers_correction.sim.simulator import load_world  # noqa: E402
+from ar_markers_correction.sim.world import load_world  # noqa: E402
+from ar_markers_correction.tools.generate_aruco_models import parse_ids  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
@@ -32,7 +34,8 @@ def _detect(image):
     if hasattr(aruco, 'ArucoDetector'):
         corners, ids, _ = aruco.ArucoDetector(d, aruco.DetectorParameters()).detectMarkers(image)
     else:
-        corners, ids, _ = aruco.detectMarkers(image, d, parameters=aruco.DetectorParameters_create())
+        corners, ids, _ = aruco.detectMarkers(image, d,
+                                              parameters=aruco.DetectorParameters_create())
     return ([] if ids is None else [int(i) for i in np.ravel(ids)]), corners
 
 
@@ -158,11 +161,11 @@ def test_committed_world_files_are_up_to_date(world_file):
 
 
 def test_parse_ids():
-    assert gm.parse_ids(['20-29']) == list(range(20, 30))
-    assert gm.parse_ids(['16', '18,20-21', '16']) == [16, 18, 20, 21]
+    assert parse_ids(['20-29']) == list(range(20, 30))
+    assert parse_ids(['16', '18,20-21', '16']) == [16, 18, 20, 21]
     for bad in (['x'], ['29-20'], ['2000'], ['-3']):
         with pytest.raises(ValueError):
-            gm.parse_ids(bad)
+            parse_ids(bad)
     assert gm.black_square_side() == pytest.approx(0.135)
 
 

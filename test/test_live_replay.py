@@ -26,6 +26,7 @@ if shutil.which('roslaunch') is None or subprocess.call(
 
 from ar_markers_correction.datasets import bundled
 from ar_markers_correction.sim import simulator  # noqa: E402
+from ar_markers_correction.sim.world import load_world  # noqa: E402
 from ar_markers_correction.tools.offline import run_bag  # noqa: E402
 from ar_markers_correction.tools.replay import replay  # noqa: E402
 from ar_markers_correction.tools.sim_bag import mount_args, write_bag  # noqa: E402
@@ -55,7 +56,7 @@ def ate(t, p, tt, pt):
 
 
 def test_offline_agrees_with_live_replay(tmp_path):
-    world = simulator.load_world(bundled.path('config/worlds/cirs_real.yaml'))
+    world = load_world(bundled.path('config/worlds/cirs_real.yaml'))
     sim = simulator.simulate(world, seed=5, duration=40.0)
     in_bag = str(tmp_path / 'in.bag')
     write_bag(sim, in_bag)
@@ -105,7 +106,7 @@ def test_offline_agrees_with_live_replay(tmp_path):
 def test_the_node_saves_its_map_and_starts_from_it(tmp_path):
     """~map_file: the map is on disk after the run; a second start begins on it."""
     from ar_markers_correction.core.map_file import load_map
-    world = simulator.load_world(bundled.path('config/worlds/cirs_real.yaml'))
+    world = load_world(bundled.path('config/worlds/cirs_real.yaml'))
     sim = simulator.simulate(world, seed=6, duration=25.0)
     in_bag = str(tmp_path / 'in.bag')
     write_bag(sim, in_bag)

@@ -1,6 +1,6 @@
 # The real test environment of the thesis, built at CIRS (seed §9.5.1, Figure 9.11; SPEC "The two
 # test environments"): a ≈ 2.8 × 2.8 m arena with tables and boxes as walls and obstacles, six
-# ArUco markers.  Read by ar_markers_correction.simulator.load_world().
+# ArUco markers.  Read by ar_markers_correction.sim.world.load_world().
 #
 # Frames and units: world frame `map` with the origin at the arena's south-west corner, x east,
 # y north, z up; all lengths in metres, angles in degrees.  base_link is taken on the floor
@@ -60,7 +60,7 @@ route:
     - [0.70, 1.05]
     - [0.70, 0.30]
 
-# Differential-drive route follower (pure pursuit; see simulator.follow_route).
+# Differential-drive route follower (pure pursuit; see sim.route.follow_route).
 robot:
   speed_mps: 0.2                  # cruise speed
   max_angular_rad_s: 0.5          # turn-rate limit

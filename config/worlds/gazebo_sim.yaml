@@ -1,6 +1,6 @@
 # The simulated test environment of the thesis, its Gazebo copy of the CIRS arena (seed §9.5.2,
 # Figure 9.12; SPEC "The two test environments"): six ArUco markers, no camera bias and no
-# noise (as in the thesis' Gazebo).  Read by ar_markers_correction.simulator.load_world().
+# noise (as in the thesis' Gazebo).  Read by ar_markers_correction.sim.world.load_world().
 #
 # Frames and units: world frame `map` with the origin at the arena's south-west corner, x east,
 # y north, z up; all lengths in metres, angles in degrees.  base_link is taken on the floor
@@ -58,7 +58,7 @@ route:
     - [0.70, 1.20]
     - [0.70, 0.30]
 
-# Differential-drive route follower (pure pursuit; see simulator.follow_route).
+# Differential-drive route follower (pure pursuit; see sim.route.follow_route).
 robot:
   speed_mps: 0.2                  # cruise speed
   max_angular_rad_s: 0.5          # turn-rate limit

@@ -31,23 +31,21 @@ is the marker position of the YAML file, the point the simulator and the EKF use
 The texture covers the whole 0.15 m face, white border included, so the black square that a
 detector measures is 0.15 * 900 / 1000 = 0.135 m (:func:`black_square_side`): give the
 detector that side for the Gazebo tags, or its ranges come out 11 % too long.
+
+The command line (``scripts/generate_aruco_models``) is
+:mod:`ar_markers_correction.tools.generate_aruco_models`.
 """
 
-import argparse
-import glob
 import math
 import os
-import sys
 from xml.sax.saxutils import escape
 
 import numpy as np
 
-from ar_markers_correction import paths
-
 __all__ = ['DEFAULT_IDS', 'MARKER_PIXELS', 'BORDER_PIXELS', 'BOX_SIZE', 'DICTIONARY',
            'FACE_RPY', 'black_square_side', 'marker_image', 'model_name', 'model_config',
            'model_sdf', 'material_script', 'write_model', 'write_models', 'world_sdf',
-           'write_world', 'package_root', 'parse_ids', 'main']
+           'write_world']
 
 #: The thesis' ids (its generator loops over 20 .. 29).
 DEFAULT_IDS = tuple(range(20, 30))
@@ -239,11 +237,12 @@ def _comment(text):
 
 
 def world_sdf(world, source=None):
-    """Text of a Gazebo world for a :class:`simulator.World` (module docstring).
+    """Text of a Gazebo world for a :class:`~ar_markers_correction.sim.world.World` (module
+    docstring).
 
     Parameters
     ----------
-    world : simulator.World
+    world : World
     source : str, optional
         Where the world came from, named in the header comment (default ``world.source``).
     """
@@ -298,109 +297,3 @@ def write_world(world, path, source=None):
     with open(path, 'w') as f:
         f.write(world_sdf(world, source))
     return path
-
-
-# -- the command line -------------------------------------------------------------
-
-def package_root():
-    """The source tree of the package (the directory of package.xml), or None when installed."""
-    return paths.package_root()
-
-
-def parse_ids(tokens):
-    """Ids from ``['20', '21']``, ``['20-29']`` or ``['20,22,24-26']`` (sorted, unique)."""
-    ids = set()
-    for tok in tokens:
-        for part in str(tok).split(','):
-            part = part.strip()
-            if not part:
-                continue
-            try:
-                if '-' in part:
-                    a, b = (int(v) for v in part.split('-', 1))
-                    if b < a:
-                        raise ValueError
-                    ids.update(range(a, b + 1))
-                else:
-                    ids.add(int(part))
-            except ValueError:
-                raise ValueError('marker ids: %r is not an id or a range like 20-29' % part)
-    bad = sorted(i for i in ids if not 0 <= i < 1024)
-    if bad:
-        raise ValueError('marker ids %s: DICT_ARUCO_ORIGINAL has ids 0 .. 1023' % bad)
-    return sorted(ids)
-
-
-def build_parser():
-    root = package_root()
-    ap = argparse.ArgumentParser(
-        prog='generate_aruco_models', description=__doc__.split('\n\n')[0],
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog='Then: export GAZEBO_MODEL_PATH=<out>:$GAZEBO_MODEL_PATH; gazebo <world>')
-    ap.add_argument('--ids', nargs='+', default=['%d-%d' % (DEFAULT_IDS[0], DEFAULT_IDS[-1])],
-                    help='marker ids, e.g. 20-29 or 16 17 18 (default %(default)s, the '
-                         'thesis\'); the ids of the worlds written are added')
-    ap.add_argument('--out', default=os.path.join(root, 'build_ws', 'gazebo_models') if root
-                    else 'gazebo_models',
-                    help='models directory (default %(default)s; generated, not committed)')
-    ap.add_argument('--worlds', nargs='*',
-                    default=sorted(glob.glob(os.path.join(root, 'config', 'worlds', '*.yaml')))
-                    if root else [],
-                    help='world YAML files to convert (default: config/worlds/*.yaml)')
-    ap.add_argument('--worlds-out', default=os.path.join(root, 'config', 'gazebo') if root
-                    else 'gazebo_worlds',
-                    help='directory of the .world files (default %(default)s)')
-    ap.add_argument('--no-worlds', action='store_true', help='write the models only')
-    ap.add_argument('--marker-px', type=int, default=MARKER_PIXELS,
-                    help='marker image side, px (default %(default)s)')
-    ap.add_argument('--border-px', type=int, default=BORDER_PIXELS,
-                    help='white border, px (default %(default)s)')
-    ap.add_argument('--quiet', action='store_true', help='no progress bar')
-    return ap
-
-
-def main(argv=None):
-    """Entry point of scripts/generate_aruco_models; returns the exit status."""
-    from ar_markers_correction.sim.simulator import WorldError, load_world
-    ap = build_parser()
-    args = ap.parse_args(argv)
-    try:
-        ids = parse_ids(args.ids)
-    except ValueError as e:
-        ap.error(str(e))
-    if args.marker_px < 7 or args.border_px < 0:
-        ap.error('--marker-px must be >= 7 (the 7 cells of a DICT_ARUCO_ORIGINAL marker) '
-                 'and --border-px >= 0')
-    worlds = []
-    if not args.no_worlds:
-        for path in args.worlds:
-            try:
-                worlds.append((path, load_world(path)))
-            except WorldError as e:
-                print('generate_aruco_models: %s' % e, file=sys.stderr)
-                return 1
-        extra = sorted(set(m.id for _, w in worlds for m in w.markers) - set(ids))
-        if extra:
-            print('generate_aruco_models: adding the models of the worlds\' ids %s' % extra)
-            ids = sorted(set(ids) | set(extra))
-    progress = None
-    if not args.quiet:
-        from ar_markers_correction.tools.replay import progress_bar
-        progress = progress_bar('%d tag models' % len(ids), stream=sys.stdout)
-    write_models(args.out, ids, args.marker_px, args.border_px, progress)
-    print('generate_aruco_models: %d models (ids %s) in %s; black square %.4f m on the %.3f m '
-          'face' % (len(ids), ', '.join(map(str, ids)), args.out,
-                    black_square_side(BOX_SIZE[0], args.marker_px, args.border_px), BOX_SIZE[0]))
-    root = package_root()
-    for path, w in worlds:
-        out = os.path.join(args.worlds_out, w.name + '.world')
-        source = path
-        if root and os.path.realpath(path).startswith(root + os.sep):
-            source = os.path.relpath(os.path.realpath(path), root)
-        write_world(w, out, source)
-        print('generate_aruco_models: world %s (%d markers) -> %s' % (w.name, len(w.markers), out))
-    if worlds:
-        print('Run: GAZEBO_MODEL_PATH=%s:$GAZEBO_MODEL_PATH gazebo %s'
-              % (os.path.abspath(args.out), os.path.join(args.worlds_out,
-                                                         worlds[0][1].name + '.world')))
-    return 0
