@@ -5,10 +5,15 @@ import math
 import numpy as np
 import pytest
 
-from ar_markers_correction.core.calibration import CalibrationModel, poly23, THESIS_POLY_Z
+from ar_markers_correction.core.calibration_model import CalibrationModel, poly23, THESIS_POLY_Z
 from ar_markers_correction.core.corrector import (CorrectedMarker, MarkerCorrector,
                                                   REJECTION_REASONS, rotate_deviation,
-                                                  rotation_from_quaternion, transform_marker)
+                                                  transform_marker)
+from ar_markers_correction.core.transforms import quaternion_to_matrix
+
+
+def rotation_from_quaternion(x, y, z, w):
+    return quaternion_to_matrix((x, y, z, w))
 
 RAW = (0.07983572036027908, -0.019748251885175705, 3.1474907398223877)
 CORRECTED = (0.08223086916809581, -0.019748251885175705, 2.9944629432260492)

@@ -14,7 +14,7 @@ def test_starts_at_the_first_pose_and_rotates_the_covariance():
     for k in range(200):
         status, step, pose, cov = noisy.process(0.02 * k, 0.3, 0.1, start)
         r = ref.step(0.02 * k, 0.3, 0.1)
-        assert status == 'ok'
+        assert status is Status.OK
     # origin ⊕ integrated, computed here independently: a 90° turn maps (x, y) to (-y, x)
     assert np.allclose(pose[:2], [1.0 - r.y, 2.0 + r.x], atol=1e-12)
     assert math.isclose(pose[2], math.atan2(math.sin(math.pi / 2 + r.yaw),
@@ -37,5 +37,5 @@ def test_out_of_order_is_stale_and_a_big_jump_restarts():
     assert noisy.process(10.01, 0.1, 0.0, (0, 0, 0))[0] is Status.STALE
     assert noisy.process(10.04, float('nan'), 0.0, (0, 0, 0))[0] is Status.NON_FINITE
     status, step, pose, _ = noisy.process(2.0, 0.1, 0.0, (3.0, 4.0, 0.0))
-    assert status == 'reset' and step.dt == 0.0
+    assert status is Status.RESET and step.dt == 0.0
     assert np.allclose(pose, [3.0, 4.0, 0.0])   # restarted at the new message's pose

@@ -6,10 +6,10 @@ Everything is checked against an independent computation, seeded:
 * the block-tridiagonal factorisation against a dense solve / inverse;
 * the normal equations, the Schur-complement step and the marginals against the dense
   ``JᵀJ`` of a whitened residual vector written here from scratch (loops, Cholesky factors,
-  finite differences), on a small hand-built :class:`smoother.Problem`;
+  finite differences), on a small hand-built :class:`smoother_problem.Problem`;
 * the solution against the optimality condition (a finite-difference gradient) and the
   χ² gate against the same problem without the outlier;
-* :func:`smoother.build_problem` against a hand-integrated toy history;
+* :func:`smoother_problem.build_problem` against a hand-integrated toy history;
 * the pipeline-level smoother against the filter's own dead reckoning, and, on seeded
   simulated runs of the bundled ``gazebo_sim`` world, against the simulator's ground truth.
 """
@@ -29,11 +29,12 @@ from ar_markers_correction.evaluation.association import interpolate_poses
 from ar_markers_correction.evaluation.consistency import nees
 from ar_markers_correction.core.pipeline_runner import PipelineRunner, feed, sim_events
 from ar_markers_correction.core.history import RunHistory
-from ar_markers_correction.core.smoother import (HUBER_K, INCREMENT_JITTER, VAGUE_LANDMARK_SIGMA,
-                                                 BlockTridiagonal, Problem,
-                                                 build_problem, key_times, normal_equations,
-                                                 odometry_residuals, sighting_residuals, solve,
-                                                 solve_linear, total_cost)
+from ar_markers_correction.core.block_tridiagonal import BlockTridiagonal
+from ar_markers_correction.core.smoother import normal_equations, solve, solve_linear, total_cost
+from ar_markers_correction.core.smoother_factors import (HUBER_K, odometry_residuals,
+                                                         sighting_residuals)
+from ar_markers_correction.core.smoother_problem import (INCREMENT_JITTER, VAGUE_LANDMARK_SIGMA,
+                                                         Problem, build_problem, key_times)
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 H_FD = 1e-6     # central-difference step
@@ -637,7 +638,7 @@ def odometry_only(stamps, seed):
     for k, t in enumerate(stamps):
         twist = [0.2 + 0.05 * rng.randn(), 0.0, 0.6 * math.sin(0.05 * k) + 0.05 * rng.randn()]
         status = pipe.on_odom(float(t), twist, [0.3, -0.2, 3.0])
-        assert status in ('ok', 'first')
+        assert status.status in (Status.OK, Status.FIRST)
         p, c = pipe.pose()
         T.append(t)
         P.append(p)

@@ -47,10 +47,10 @@ import numbers
 
 import numpy as np
 
-from ar_markers_correction.core.calibration import CalibrationModel
+from ar_markers_correction.core.calibration_model import CalibrationModel
 
 __all__ = ['MarkerCorrector', 'CorrectedMarker', 'rotate_deviation',
-           'rotation_from_quaternion', 'transform_marker',
+           'transform_marker',
            'DEFAULT_ACCEPTED_IDS', 'DEFAULT_MAX_RANGE_Z', 'REJECTION_REASONS']
 
 #: The thesis' accepted ArUco ids (``markersAcceptats``).
@@ -127,22 +127,6 @@ def rotate_deviation(R, sigma):
     cov = R @ np.diag(sigma ** 2) @ R.T
     cov = 0.5 * (cov + cov.T)
     return cov, np.sqrt(np.clip(np.diag(cov), 0.0, None))
-
-
-def rotation_from_quaternion(x, y, z, w):
-    """Rotation matrix of a quaternion in ROS order (x, y, z, w); normalised first.
-
-    ``geometry_msgs/Quaternion`` of a tf2 ``TransformStamped`` goes straight in.
-    """
-    q = np.array([x, y, z, w], dtype=float)
-    n = np.linalg.norm(q)
-    if not np.isfinite(n) or n < 1e-9:
-        raise ValueError('rotation_from_quaternion: not a valid quaternion %r' % (q,))
-    x, y, z, w = q / n
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
 
 
 def transform_marker(marker, R, t):

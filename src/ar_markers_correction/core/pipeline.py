@@ -29,7 +29,8 @@ from ar_markers_correction.core.history import HistoryRecorder, NoHistory
 from ar_markers_correction.core.landmark_map import LandmarkBook, initial_state, normalize_prior
 from ar_markers_correction.core.options import OptionTable, combine, option
 from ar_markers_correction.core.outcomes import FrameResult, OdomResult, Status
-from ar_markers_correction.core.smoother import SmoothedRun, build_problem, solve as solve_smoothing
+from ar_markers_correction.core.smoother import SmoothedRun, solve as solve_smoothing
+from ar_markers_correction.core.smoother_problem import build_problem
 from ar_markers_correction.core.transforms import (se2_compose, se2_compose_jacobians,
                                                    se2_transform_point)
 

@@ -1,398 +1,32 @@
 """Batch smoothing of a recorded EKF-SLAM run: the whole trajectory given all the data.
 
-The EKF's pose at time ``t`` uses the data up to ``t`` only (it must: a robot drives on it).
-After a run, or at any moment of it, every pose can be re-estimated from *all* the
-sightings, the later ones too — the full-SLAM maximum a posteriori estimate. On the MRCLAM
-data (``bench/mrclam``) that halves the filter's trajectory error: the filter's error is
-largest in stretches without landmarks, where it can only extrapolate, while the smoother
-sees both ends of the stretch. A causal estimator cannot do this (the README's MRCLAM
-section measures the gap), so the package offers both: the EKF online, this smoother for
-the trajectory and the map of a finished (or running) session.
+The EKF's pose at ``t`` uses the data up to ``t`` only; after a run, or at any moment of it,
+every pose can be re-estimated from *all* the sightings — the full-SLAM maximum a posteriori
+estimate of the EKF's own problem (:mod:`smoother_problem`). :func:`solve`: Levenberg–Marquardt
+with a Huber loss on the sightings (IRLS weights, robust cost for step acceptance), from the
+EKF's own estimates, then the χ² gate: drop each sighting whose squared Mahalanobis residual
+exceeds the ``gate_probability`` quantile (2 dof), re-solve, until the dropped set is stable.
 
-The problem, term for term the EKF's own (the same models, nothing re-tuned)
-----------------------------------------------------------------------------
-:class:`RunHistory`, filled by :class:`ekf_pipeline.EkfSlamPipeline` when it is created with
-``history=True``, records what the filter consumed: every integrated odometry piece
-``(start, end, filtered twist)`` and every marker frame it applied ``(stamp, sightings in
-base_link with the R the filter used, the filter's pose after the update)``, plus the
-initial pose prior and a prior map. :func:`build_problem` turns it into
-
-* key poses at the start, at every frame and at least every ``key_spacing`` seconds (at
-  odometry stamps: a longer single odometry piece is not split);
-* between consecutive keys, the odometry pieces integrated by the pipeline's own integrator
-  (so the increment and its covariance are exactly what the EKF predicted with), as the
-  factor ``e = (⊖x_k ⊕ x_{k+1}) - Δ``, information ``P_Δ⁻¹``;
-* every sighting (accepted by the filter or not: this solver gates on its own), the EKF's
-  measurement model ``e = Rot(ψ_k)ᵀ (l_j - p_k) - y``, information ``R⁻¹``;
-* a frame stamped before the first odometry (applied by the EKF at the initial pose) at the
-  first key;
-* a prior on the first pose (the EKF's ``P0``) and on each landmark of a prior map; every
-  other landmark a vague 1 km prior (keeps a landmark whose sightings are all gated out
-  determined; its pull is 10⁻⁶ of one sighting's).
-
-:func:`solve`: Levenberg–Marquardt with a Huber loss on the sightings (IRLS weights, robust
-cost for step acceptance), from the EKF's own estimates (its filtered pose at each key and
-its final map: no wrong minimum to fall into from there, unlike dead reckoning), then the
-χ² gate: drop each sighting whose Gaussian squared Mahalanobis residual exceeds the
-``gate_probability`` quantile (2 dof), re-solve, until the dropped set is stable — the
-dataset README's recipe for the "gated batch smoother" the bench compares against.
-
-The EKF's lost-robot inflations (a decision, measured)
------------------------------------------------------
-Where the EKF inflated the robot's covariance (``lost_robot_inflation``: every sighting of a
-frame failed its gate), the history records what it added. ``build_problem(...,
-inflations=True)`` adds it to the odometry factor into that frame (extra process noise where
-the filter judged itself lost). It is off by default: the inflation repairs the *filter's*
-overconfidence after a long stretch without landmarks, not bad odometry, and the smoother,
-which sees the sightings after the stretch too, does not need it. Measured on MRCLAM
-(``bench/mrclam``, aligned ATE, robots with inflations): robot 3 0.066 m without, 0.073 m
-with; robot 5 0.092 m / 0.096 m; robots 2 and 4 within 1 mm.
-
-The linear algebra (numpy only)
--------------------------------
-The normal equations have the arrow structure of SLAM: the pose block ``A`` is block
-tridiagonal (each odometry factor couples consecutive keys), the landmark block ``D`` block
-diagonal, ``B`` couples poses and landmarks. The landmarks are few (tens) and the poses many
-(thousands), so the poses are eliminated by a block Thomas recursion (``A⁻¹[g, B]`` in
-``O(K · M)``) and the landmarks solved from the Schur complement ``S = D - Bᵀ A⁻¹ B``
-(``2M × 2M``). The marginal covariances come from the same factorisation: the diagonal
-blocks of ``A⁻¹`` by the backward recursion ``Σ_k = C_k⁻¹ + G_k Σ_{k+1} G_kᵀ`` plus the
-landmarks' share ``X_k S⁻¹ X_kᵀ``. Tests compare all of it with a dense solve.
-
-Between two keys the smoothed trajectory is the smoothed key pose ⊕ the odometry since
-(:meth:`SmoothedRun.poses_at`), with the key's covariance carried forward like the EKF's
-``pose()``.
+The normal equations have the arrow structure of SLAM: the pose block ``A`` block tridiagonal
+(:mod:`block_tridiagonal`), the landmark block ``D`` block diagonal, ``B`` coupling them; the
+poses are eliminated and the landmarks solved from the Schur complement ``S = D - Bᵀ A⁻¹ B``;
+the marginal covariances come from the same factorisation. Between two keys the smoothed
+trajectory is the smoothed key pose ⊕ the odometry since (:meth:`SmoothedRun.poses_at`).
+Why and what it gains: ``docs/decisions.md`` ("Smoothing a run").
 """
-import math
 from collections import OrderedDict
 
 import numpy as np
 
 from ar_markers_correction.filters.angles import wrap_angle
 from ar_markers_correction.filters.gating import chi2_threshold
+from ar_markers_correction.core.block_tridiagonal import BlockTridiagonal
+from ar_markers_correction.core.smoother_factors import (HUBER_K, huber_cost, huber_weights,
+                                                         odometry_residuals, quadratic_form,
+                                                         sighting_residuals)
 from ar_markers_correction.core.transforms import se2_compose as _compose, se2_compose_jacobians
 
-HUBER_K = 1.345           # Huber threshold on the whitened residual norm (95 % efficiency)
-VAGUE_LANDMARK_SIGMA = 1000.0   # m, the prior of a landmark without a prior map entry
-INCREMENT_JITTER = 1e-9   # added to each increment covariance (a zero-length interval)
-COVARIANCE_JITTER = 1e-12  # floor of the prior and sighting variances before inverting them
 
-
-class Problem(object):
-    """The smoothing problem of one run (see the module docstring); plain arrays."""
-
-    def __init__(self):
-        self.key_t = None        # (K,)
-        self.init_pose = None    # (K, 3)
-        self.inc = None          # (K-1, 3)
-        self.inc_info = None     # (K-1, 3, 3)
-        self.prior_pose = None   # (3,)
-        self.prior_info = None   # (3, 3)
-        self.lm_ids = []         # M ids
-        self.init_lm = None      # (M, 2)
-        self.lm_prior = None     # (M, 2)
-        self.lm_prior_info = None  # (M, 2, 2)
-        self.s_key = None        # (n,) key of each sighting
-        self.s_lm = None         # (n,) landmark index
-        self.s_y = None          # (n, 2)
-        self.s_R = None          # (n, 2, 2)
-        self.s_info = None       # (n, 2, 2)
-        self.samples = None      # (t (N,), key (N,), increment since the key (N, 3), cov)
-
-
-def key_times(t0, t_end, frame_times, spacing, boundaries=None):
-    """Keys: ``t0``, every frame stamp, ``t_end``, and fillers so that no gap exceeds
-    ``spacing`` (s; ``None`` or <= 0: no fillers).
-
-    ``boundaries`` (sorted stamps, optional): fillers are taken only from these (the ends of
-    the odometry pieces), so that a filler never splits a piece the EKF integrated whole —
-    splitting one would change its Euler step and, with the per-message twist noise, its
-    covariance. Each filler is then the latest boundary within ``spacing`` of the previous
-    key (the earliest one after it when none is), and a gap exceeds ``spacing`` only where a
-    single piece does.
-    """
-    keys = [float(t0)]
-    bnd = None if boundaries is None else np.asarray(boundaries, dtype=float)
-    for t in sorted(set(float(f) for f in frame_times if t0 < f <= t_end)) + [float(t_end)]:
-        if t <= keys[-1]:
-            continue
-        if spacing and spacing > 0 and bnd is None:
-            n = int(math.ceil((t - keys[-1]) / spacing - 1e-9))
-            step = (t - keys[-1]) / max(n, 1)
-            base = keys[-1]
-            for i in range(1, n):
-                keys.append(base + i * step)
-        elif spacing and spacing > 0:
-            while t - keys[-1] > spacing:
-                i = int(np.searchsorted(bnd, keys[-1] + spacing, side='right')) - 1
-                if i < 0 or bnd[i] <= keys[-1]:
-                    i = int(np.searchsorted(bnd, keys[-1], side='right'))
-                if i >= len(bnd) or bnd[i] >= t:
-                    break
-                keys.append(float(bnd[i]))
-        keys.append(t)
-    return np.array(keys)
-
-
-def build_problem(history, new_integrator, integrate_piece, landmarks=None,
-                  key_spacing=1.0, inflations=False):
-    """The :class:`Problem` of a :class:`history.RunHistory`.
-
-    Parameters
-    ----------
-    new_integrator : callable
-        ``() -> integrator`` (``get_x()``, ``get_P()``): a fresh increment integrator.
-    integrate_piece : callable
-        ``(integrator, start, end, twist, extra)``: integrate one piece, as the EKF did.
-    landmarks : dict, optional
-        ``{id: (mean, cov)}``, the EKF's final map: the initial landmark estimates (ids it
-        lacks start at their first sighting).
-    key_spacing : float
-        s, the longest interval between two keys.
-    inflations : bool
-        Add the EKF's lost-robot inflations to the odometry factors (off by default,
-        ``docs/decisions.md``).
-    """
-    if not history.pieces:
-        raise ValueError('the run history is empty: nothing to smooth')
-    pb = Problem()
-    # a frame stamped before the first odometry was applied at the initial pose: at t0
-    frames = [(max(f[0], history.t0),) + tuple(f[1:]) for f in history.frames
-              if f[0] <= history.t_end]
-    keys = key_times(history.t0, history.t_end, [f[0] for f in frames], key_spacing,
-                     [p[1] for p in history.pieces])
-    frame_keys = set(f[0] for f in frames) | {history.t0}
-    pb.key_t = keys
-    pb.inc, inc_cov, pb.samples = _increments(history, keys, frame_keys, new_integrator,
-                                              integrate_piece)
-    pb.init_pose = _initial_poses(keys, frames, pb.inc, history.pose0)
-    pb.prior_pose = history.pose0.copy()
-    pb.prior_info = _information(history.cov0)
-    if inflations:
-        _add_inflations(inc_cov, keys, frames, pb.init_pose)
-    cov = 0.5 * (inc_cov + np.transpose(inc_cov, (0, 2, 1))) + np.eye(3) * INCREMENT_JITTER
-    pb.inc_info = np.linalg.inv(cov)
-    _add_landmarks_and_sightings(pb, history, frames, landmarks or {})
-    return pb
-
-
-def _increments(history, keys, frame_keys, new_integrator, integrate_piece):
-    """The odometry between consecutive keys, integrated as the EKF did: ``inc`` (K-1, 3),
-    its covariance (K-1, 3, 3) and the samples at every piece end (the EKF's pose times,
-    each as key ⊕ integrated since): ``(t, key, increment, cov)``."""
-    K = len(keys)
-    inc = np.zeros((K - 1, 3))
-    inc_cov = np.zeros((K - 1, 3, 3))
-    k = 0
-    integ = new_integrator()
-    samples_t, samples_k = [history.t0], [0]
-    samples_d = [np.array(integ.get_x(), dtype=float)]
-    samples_c = [np.array(integ.get_P(), dtype=float)]
-    for a, b, v, extra in history.pieces:
-        start = a
-        while k < K - 1 and keys[k + 1] <= b:
-            end = keys[k + 1]
-            if end > start:
-                integrate_piece(integ, start, end, v, extra)
-            inc[k] = integ.get_x()
-            inc_cov[k] = integ.get_P()
-            start = end
-            k += 1
-            integ = new_integrator()
-            if end not in frame_keys and hasattr(integ, 'P'):
-                # the EKF restarts its integrator (P0) at frames only: a filler adds nothing
-                integ.P = np.zeros_like(np.asarray(integ.P, dtype=float))
-        if b > start:
-            integrate_piece(integ, start, b, v, extra)
-        samples_t.append(b)
-        samples_k.append(k)
-        samples_d.append(np.array(integ.get_x(), dtype=float))
-        samples_c.append(np.array(integ.get_P(), dtype=float))
-    if k != K - 1:
-        raise RuntimeError('keys beyond the recorded odometry (%d of %d)' % (k, K - 1))
-    samples = (np.array(samples_t), np.array(samples_k, dtype=int), np.array(samples_d),
-               np.array(samples_c))
-    return inc, inc_cov, samples
-
-
-def _initial_poses(keys, frames, inc, pose0):
-    """Initial key poses (K, 3): the filter's pose after each frame, odometry in between."""
-    filtered = dict((f[0], f[2]) for f in frames)
-    init = np.zeros((len(keys), 3))
-    init[0] = filtered.get(keys[0], pose0)
-    for i in range(1, len(keys)):
-        init[i] = filtered.get(keys[i], _compose(init[i - 1], inc[i - 1]))
-    return init
-
-
-def _add_inflations(inc_cov, keys, frames, init):
-    """The EKF's lost-robot inflations as extra noise on the pose at that frame, i.e. on the
-    odometry factor into it (moved into the factor's frame, the previous key's); in place."""
-    key_pos = dict((t, i) for i, t in enumerate(keys))
-    for f in frames:
-        k = key_pos[f[0]]
-        if f[3] is not None and k > 0:
-            c, sn = math.cos(init[k - 1][2]), math.sin(init[k - 1][2])
-            T = np.array([[c, sn, 0.0], [-sn, c, 0.0], [0.0, 0.0, 1.0]])
-            inc_cov[k - 1] = inc_cov[k - 1] + T.dot(f[3]).dot(T.T)
-
-
-def _add_landmarks_and_sightings(pb, history, frames, landmarks):
-    """Landmarks (a prior-map entry, the EKF's final estimate or the first sighting as the
-    initial value; ids seen once and not in the EKF's map are left out) and sightings."""
-    key_index = dict((t, i) for i, t in enumerate(pb.key_t))
-    sightings = [(key_index[f[0]], i, y, R) for f in frames for i, y, R in f[1]]
-    counts = {}
-    for _, i, _, _ in sightings:
-        counts[i] = counts.get(i, 0) + 1
-    ids = sorted(set(history.prior_landmarks) | set(i for i, n in counts.items()
-                                                    if n >= 2 or i in landmarks))
-    index = dict((i, j) for j, i in enumerate(ids))
-    _landmark_priors(pb, history, ids, index, landmarks, sightings)
-    used = [s for s in sightings if s[1] in index]
-    pb.s_key = np.array([s[0] for s in used], dtype=int)
-    pb.s_lm = np.array([index[s[1]] for s in used], dtype=int)
-    pb.s_y = np.array([s[2] for s in used]).reshape(-1, 2)
-    pb.s_R = np.array([0.5 * (s[3] + s[3].T) for s in used]).reshape(-1, 2, 2)
-    pb.s_info = np.array([_information(R) for R in pb.s_R]).reshape(-1, 2, 2)
-
-
-def _landmark_priors(pb, history, ids, index, landmarks, sightings):
-    """``pb.lm_ids``, ``init_lm``, ``lm_prior``, ``lm_prior_info``: a prior-map landmark keeps
-    its prior, every other one gets the vague prior at its initial value."""
-    M = len(ids)
-    pb.lm_ids = ids
-    pb.init_lm = np.zeros((M, 2))
-    pb.lm_prior = np.zeros((M, 2))
-    pb.lm_prior_info = np.tile(np.eye(2) / VAGUE_LANDMARK_SIGMA ** 2, (M, 1, 1))
-    have = set()
-    for mid, (m, c) in history.prior_landmarks.items():
-        j = index[mid]
-        pb.lm_prior[j] = m
-        pb.lm_prior_info[j] = _information(c)
-        pb.init_lm[j] = m
-        have.add(mid)
-    for mid, val in landmarks.items():
-        if int(mid) in index:
-            pb.init_lm[index[int(mid)]] = np.asarray(val[0], dtype=float)[:2]
-            have.add(int(mid))
-    for kk, mid, y, _ in sightings:
-        if mid in index and mid not in have:
-            pb.init_lm[index[mid]] = _compose(pb.init_pose[kk], [y[0], y[1], 0.0])[:2]
-            have.add(mid)
-    for mid in ids:
-        if mid not in history.prior_landmarks:
-            pb.lm_prior[index[mid]] = pb.init_lm[index[mid]]
-
-
-def _information(cov):
-    """Inverse of a covariance, symmetrised, its variances floored at
-    :data:`COVARIANCE_JITTER` (a zero σ, which the EKF accepts, is then a very strong prior,
-    not a singular one; any usual covariance is inverted as it is)."""
-    cov = np.asarray(cov, dtype=float)
-    cov = 0.5 * (cov + cov.T)
-    d = np.diag(cov)
-    return np.linalg.inv(cov + np.diag(np.maximum(COVARIANCE_JITTER - d, 0.0)))
-
-
-# ------------------------------------------------------------------ residuals, Jacobians
-def odometry_residuals(xa, xb, inc):
-    """``e = (⊖x_a ⊕ x_b) - Δ`` (yaw wrapped) and its Jacobians w.r.t. ``x_a``, ``x_b``.
-
-    Vectorised over rows: ``xa``, ``xb``, ``inc`` (n, 3) → ``e`` (n, 3), ``Ja``, ``Jb``
-    (n, 3, 3).
-    """
-    c, s = np.cos(xa[:, 2]), np.sin(xa[:, 2])
-    dx, dy = xb[:, 0] - xa[:, 0], xb[:, 1] - xa[:, 1]
-    e = np.stack([c * dx + s * dy - inc[:, 0], -s * dx + c * dy - inc[:, 1],
-                  wrap_angle(xb[:, 2] - xa[:, 2] - inc[:, 2])], axis=1)
-    n = len(xa)
-    Ja = np.zeros((n, 3, 3))
-    Jb = np.zeros((n, 3, 3))
-    Ja[:, 0, 0], Ja[:, 0, 1], Ja[:, 0, 2] = -c, -s, -s * dx + c * dy
-    Ja[:, 1, 0], Ja[:, 1, 1], Ja[:, 1, 2] = s, -c, -c * dx - s * dy
-    Ja[:, 2, 2] = -1.0
-    Jb[:, 0, 0], Jb[:, 0, 1] = c, s
-    Jb[:, 1, 0], Jb[:, 1, 1] = -s, c
-    Jb[:, 2, 2] = 1.0
-    return e, Ja, Jb
-
-
-def sighting_residuals(x, lm, y):
-    """``e = Rot(ψ)ᵀ (l - p) - y`` (the EKF's ``h``) and its Jacobians w.r.t. the pose
-    (n, 2, 3) and the landmark (n, 2, 2); rows vectorised."""
-    c, s = np.cos(x[:, 2]), np.sin(x[:, 2])
-    dx, dy = lm[:, 0] - x[:, 0], lm[:, 1] - x[:, 1]
-    e = np.stack([c * dx + s * dy - y[:, 0], -s * dx + c * dy - y[:, 1]], axis=1)
-    n = len(x)
-    Jx = np.zeros((n, 2, 3))
-    Jl = np.zeros((n, 2, 2))
-    Jx[:, 0, 0], Jx[:, 0, 1], Jx[:, 0, 2] = -c, -s, -s * dx + c * dy
-    Jx[:, 1, 0], Jx[:, 1, 1], Jx[:, 1, 2] = s, -c, -c * dx - s * dy
-    Jl[:, 0, 0], Jl[:, 0, 1] = c, s
-    Jl[:, 1, 0], Jl[:, 1, 1] = -s, c
-    return e, Jx, Jl
-
-
-def _quad(e, info):
-    return np.einsum('ni,nij,nj->n', e, info, e)
-
-
-def huber_weights(d, k=HUBER_K):
-    """IRLS weights of the whitened residual norms ``d``: 1 inside ``k``, ``k/d`` outside."""
-    d = np.asarray(d, dtype=float)
-    return np.where(d <= k, 1.0, k / np.maximum(d, 1e-300))
-
-
-def huber_cost(d, k=HUBER_K):
-    """Σ ρ(d): ``d²/2`` inside ``k``, ``k d - k²/2`` outside."""
-    d = np.asarray(d, dtype=float)
-    return float(np.sum(np.where(d <= k, 0.5 * d * d, k * d - 0.5 * k * k)))
-
-
-# ------------------------------------------------------------ block tridiagonal solver
-class BlockTridiagonal(object):
-    """Factorisation of a symmetric positive-definite block-tridiagonal matrix.
-
-    ``diag`` (K, b, b) the diagonal blocks, ``upper`` (K-1, b, b) the blocks ``(k, k+1)``.
-    Block Thomas (LDLᵀ): ``C_0 = A_00``, ``C_k = A_kk - A_{k-1,k}ᵀ C_{k-1}⁻¹ A_{k-1,k}``.
-    """
-
-    def __init__(self, diag, upper):
-        K = len(diag)
-        self.upper = upper
-        self.Cinv = np.zeros_like(diag)
-        C = diag[0]
-        for k in range(K):
-            if k > 0:
-                G = self.Cinv[k - 1].dot(upper[k - 1])        # C_{k-1}⁻¹ E_{k-1}
-                C = diag[k] - upper[k - 1].T.dot(G)
-            ci = np.linalg.inv(C)
-            self.Cinv[k] = 0.5 * (ci + ci.T)
-
-    def solve(self, Y):
-        """``A⁻¹ Y`` for ``Y`` (K, b, r)."""
-        K = len(self.Cinv)
-        Z = np.array(Y, dtype=float, copy=True)
-        for k in range(1, K):   # forward: Y'_k = Y_k - E_{k-1}ᵀ C_{k-1}⁻¹ Y'_{k-1}
-            Z[k] -= self.upper[k - 1].T.dot(self.Cinv[k - 1].dot(Z[k - 1]))
-        Z[K - 1] = self.Cinv[K - 1].dot(Z[K - 1])
-        for k in range(K - 2, -1, -1):
-            Z[k] = self.Cinv[k].dot(Z[k] - self.upper[k].dot(Z[k + 1]))
-        return Z
-
-    def inverse_diagonal(self):
-        """The diagonal blocks of ``A⁻¹`` (K, b, b)."""
-        K = len(self.Cinv)
-        S = np.zeros_like(self.Cinv)
-        S[K - 1] = self.Cinv[K - 1]
-        for k in range(K - 2, -1, -1):
-            G = self.Cinv[k].dot(self.upper[k])
-            S[k] = self.Cinv[k] + G.dot(S[k + 1]).dot(G.T)
-        return S
-
-
-# ----------------------------------------------------------------------------- solver
 def normal_equations(pb, x, lm, kept, huber_k=HUBER_K):
     """Gauss–Newton system at ``(x, lm)``: ``(A_diag, A_upper, B, D, g_pose, g_lm, cost)``.
 
@@ -424,19 +58,19 @@ def normal_equations(pb, x, lm, kept, huber_k=HUBER_K):
         We = np.einsum('nij,nj->ni', W, e)
         gp[:-1] += np.einsum('nji,nj->ni', Ja, We)
         gp[1:] += np.einsum('nji,nj->ni', Jb, We)
-        cost += 0.5 * float(np.sum(_quad(e, W)))
+        cost += 0.5 * float(np.sum(quadratic_form(e, W)))
     # landmark priors
     if M:
         el = lm - pb.lm_prior
         D += pb.lm_prior_info
         gl += np.einsum('nij,nj->ni', pb.lm_prior_info, el)
-        cost += 0.5 * float(np.sum(_quad(el, pb.lm_prior_info)))
+        cost += 0.5 * float(np.sum(quadratic_form(el, pb.lm_prior_info)))
     # sightings (Huber, IRLS)
     idx = np.flatnonzero(kept)
     if len(idx):
         k, j = pb.s_key[idx], pb.s_lm[idx]
         e, Jx, Jl = sighting_residuals(x[k], lm[j], pb.s_y[idx])
-        d = np.sqrt(np.maximum(_quad(e, pb.s_info[idx]), 0.0))
+        d = np.sqrt(np.maximum(quadratic_form(e, pb.s_info[idx]), 0.0))
         w = huber_weights(d, huber_k)
         W = pb.s_info[idx] * w[:, None, None]
         WJx = np.einsum('nij,njk->nik', W, Jx)
@@ -458,13 +92,13 @@ def total_cost(pb, x, lm, kept, huber_k=HUBER_K):
     cost = 0.5 * float(e0.dot(pb.prior_info).dot(e0))
     if len(x) > 1:
         e, _, _ = odometry_residuals(x[:-1], x[1:], pb.inc)
-        cost += 0.5 * float(np.sum(_quad(e, pb.inc_info)))
+        cost += 0.5 * float(np.sum(quadratic_form(e, pb.inc_info)))
     if len(lm):
-        cost += 0.5 * float(np.sum(_quad(lm - pb.lm_prior, pb.lm_prior_info)))
+        cost += 0.5 * float(np.sum(quadratic_form(lm - pb.lm_prior, pb.lm_prior_info)))
     idx = np.flatnonzero(kept)
     if len(idx):
         e, _, _ = sighting_residuals(x[pb.s_key[idx]], lm[pb.s_lm[idx]], pb.s_y[idx])
-        cost += huber_cost(np.sqrt(np.maximum(_quad(e, pb.s_info[idx]), 0.0)), huber_k)
+        cost += huber_cost(np.sqrt(np.maximum(quadratic_form(e, pb.s_info[idx]), 0.0)), huber_k)
     return cost
 
 
@@ -551,7 +185,7 @@ def solve(pb, gate_probability=0.99, huber_k=HUBER_K, max_iterations=100, tol=1e
         x, lm, cost, its = _levenberg_marquardt(pb, x, lm, kept, huber_k, max_iterations, tol)
         if n:
             e, _, _ = sighting_residuals(x[pb.s_key], lm[pb.s_lm], pb.s_y)
-            d2 = _quad(e, pb.s_info)
+            d2 = quadratic_form(e, pb.s_info)
         else:
             d2 = np.zeros(0)
         new = d2 <= gate
