@@ -1,10 +1,10 @@
 # The UTIAS MRCLAM robots (iRobot Create + monocular barcode camera) through our pipeline:
 # the sensor model of their camera and the EKF overrides, for bags written by
-# scripts/mrclam_to_bag (ar_markers_correction.mrclam). Read by mrclam.load_config /
+# scripts/mrclam_to_bag (ar_markers_correction.datasets.mrclam). Read by mrclam.load_config /
 # mrclam.runner_args and bench/mrclam; no odomNoise node (noise=False): the commands ARE the
-# noisy odometry. Sections: calibration (a CalibrationModel, calibration.py), accepted_ids and
-# max_range (the corrector's), mount (corrector.launch's cam_* args), ekf (ekf_pipeline
-# DEFAULTS overrides). For a live replay, pass the sections to corrector.launch:
+# noisy odometry. Sections: calibration (a CalibrationModel, calibration_model.py), accepted_ids and
+# max_range (the corrector's), mount (corrector.launch's cam_* args), ekf (core.pipeline
+# OPTIONS overrides, docs/parameters.md). For a live replay, pass the sections to corrector.launch:
 #   noise:=false accepted_ids:="[6, ..., 20]" cam_x:=0 cam_y:=0 cam_z:=0 (the default
 #   cam_yaw/cam_roll -pi/2 are the optical rotation), calibration_file / ekf_params: the
 #   calibration and ekf sections each as a flat YAML file.
@@ -12,7 +12,7 @@
 # Camera model: no bias surface (identity; the sightings come as range/bearing, converted
 # exactly), and the deviation model fitted to the data themselves (all five robots of
 # Dataset 7, 16067 sightings, each against the Vicon pose interpolated at its stamp:
-# `mrclam_to_bag --fit-sensor-model`, mrclam.fit_sensor_model): calibration.fit_poly2 on the
+# `mrclam_to_bag --fit-sensor-model`, mrclam_sensor.fit_sensor_model): fit_poly2 on the
 # robust std (1.4826 MAD) per bin of
 #   across the line of sight, r * (bearing error), binned by |x'| (0.25 m bins):
 #     fit [0.0012488, -0.0009456, 0.0298963] -- flat, 0.029-0.037 m (~0.01 rad at 3 m);
