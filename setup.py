@@ -10,6 +10,7 @@ setup(**generate_distutils_setup(
         'ar_markers_correction.core',
         'ar_markers_correction.datasets',
         'ar_markers_correction.evaluation',
+        'ar_markers_correction.evaluation.grader',
         'ar_markers_correction.filters',
         'ar_markers_correction.nodes',
         'ar_markers_correction.sim',

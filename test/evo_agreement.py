@@ -1,13 +1,14 @@
 #!/usr/bin/env python3
-"""Check ar_markers_correction.evaluation.metrics against evo (https://github.com/MichaelGrupp/evo).
+"""Check the trajectory metrics of ar_markers_correction.evaluation against evo
+(https://github.com/MichaelGrupp/evo).
 
     evo_agreement.py --evo-bin build_ws/venv-evo/bin [--work DIR] [--junit FILE] [--seed N]
 
 Run by ``.ci/evo_check`` (the ``evo`` step of ``.ci/test_all``), which builds the venv with evo.
 Not a pytest file: it needs evo's command-line tools. It writes TUM files of a seeded synthetic
-trajectory pair with :func:`metrics.write_tum`, runs ``evo_ape`` / ``evo_rpe`` on them with
+trajectory pair with :func:`tum.write_tum`, runs ``evo_ape`` / ``evo_rpe`` on them with
 ``--save_results``, reads evo's ``stats.json`` (and its alignment matrix), computes the same
-quantities with metrics.py from the same files, and compares them to 1e-6 relative.
+quantities with the package's metrics from the same files, and compares them to 1e-6 relative.
 
 Comparisons (one JUnit test case each):
   ape_raw            evo_ape tum ref est                       vs ATE raw
@@ -41,7 +42,9 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(os.path.dirname(HERE), 'src'))
 
-from ar_markers_correction.evaluation import metrics  # noqa: E402
+from ar_markers_correction.evaluation import (  # noqa: E402
+    alignment, association, errors, metrics, tum)
+from ar_markers_correction.evaluation.rpe import rpe as relative_pose_error  # noqa: E402
 from ar_markers_correction.filters.angles import wrap_angle  # noqa: E402
 
 RTOL = 1e-6
@@ -63,7 +66,7 @@ def synthetic_pair(seed, rate=10.0, duration=120.0, t0=1.6e9):
     truth = np.column_stack([x, y, wrap_angle(yaw)])
     drift = np.cumsum(rng.randn(n, 3) * [0.004, 0.004, 0.002], axis=0)
     est = truth + drift
-    est = metrics.transform_poses(est, 0.3, [0.5, -0.2])
+    est = alignment.transform_poses(est, 0.3, [0.5, -0.2])
     return t, truth, est
 
 
@@ -105,48 +108,44 @@ def ours_vs(ours, evo):
         yield key, float(ours[key]), float(evo[key])
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    ap.add_argument('--evo-bin', required=True, help='directory with evo_ape and evo_rpe')
-    ap.add_argument('--work', default=None, help='scratch directory (default: a temporary one)')
-    ap.add_argument('--junit', default=None, help='write a JUnit XML file here')
-    ap.add_argument('--seed', type=int, default=7)
-    args = ap.parse_args(argv)
-    work = args.work or tempfile.mkdtemp(prefix='evo_agreement_')
-    if not os.path.isdir(work):
-        os.makedirs(work)
-    ape = os.path.join(args.evo_bin, 'evo_ape')
-    rpe = os.path.join(args.evo_bin, 'evo_rpe')
-
-    t, truth, est = synthetic_pair(args.seed)
-    ref_f, est_f = os.path.join(work, 'ref.tum'), os.path.join(work, 'est.tum')
-    metrics.write_tum(ref_f, t, truth)
-    metrics.write_tum(est_f, t, est)
+def write_inputs(work, seed):
+    """Write the two TUM pairs of the comparisons into ``work``; ``{name: path}``."""
+    files = dict((k, os.path.join(work, k + '.tum')) for k in ('ref', 'est', 'ref50', 'est10'))
+    t, truth, est = synthetic_pair(seed)
+    tum.write_tum(files['ref'], t, truth)
+    tum.write_tum(files['est'], t, est)
     # second pair: 50 Hz reference, 10 Hz estimate 7 ms off its stamps
-    t50, truth50, _ = synthetic_pair(args.seed + 1, rate=50.0, duration=60.0)
+    t50, truth50, _ = synthetic_pair(seed + 1, rate=50.0, duration=60.0)
     t10 = t50[5:-5:5] + 0.007
-    at10 = metrics.interpolate_poses(t50, truth50, t10, 0.05)[0]
-    est10 = metrics.transform_poses(at10 + np.cumsum(
-        np.random.RandomState(args.seed).randn(t10.size, 3) * [0.01, 0.01, 0.003], axis=0),
+    at10 = association.interpolate_poses(t50, truth50, t10, 0.05)[0]
+    est10 = alignment.transform_poses(at10 + np.cumsum(
+        np.random.RandomState(seed).randn(t10.size, 3) * [0.01, 0.01, 0.003], axis=0),
         -0.4, [0.1, 0.3])
-    ref50_f, est10_f = os.path.join(work, 'ref50.tum'), os.path.join(work, 'est10.tum')
-    metrics.write_tum(ref50_f, t50, truth50)
-    metrics.write_tum(est10_f, t10, est10)
+    tum.write_tum(files['ref50'], t50, truth50)
+    tum.write_tum(files['est10'], t10, est10)
+    return files
 
-    # metrics.py on exactly what evo reads
-    tr, pr = metrics.read_tum(ref_f)
-    te, pe = metrics.read_tum(est_f)
-    a = metrics.associate(te, pe, tr, pr)
-    raw = metrics.ate(a.est, a.ref)
-    aligned = metrics.ate(a.est, a.ref, align=True)
-    theta = aligned['alignment']['theta']
-    h_raw = metrics.heading_error(a.est, a.ref)
-    h_al = metrics.heading_error(a.est, a.ref, theta)
-    r_t = metrics.rpe(a.t, a.est, a.ref, 1.0, 's')
-    r_d = metrics.rpe(a.t, a.est, a.ref, 1.0, 'm')
-    t50r, p50r = metrics.read_tum(ref50_f)
-    t10r, p10r = metrics.read_tum(est10_f)
-    interp = metrics.evaluate_trajectory(t10r, p10r, t50r, p50r, max_gap=0.05)
+
+def our_numbers(files):
+    """The package's metrics on exactly what evo reads (the TUM files of :func:`write_inputs`)."""
+    tr, pr = tum.read_tum(files['ref'])
+    te, pe = tum.read_tum(files['est'])
+    a = association.associate(te, pe, tr, pr)
+    out = {'raw': errors.ate(a.est, a.ref), 'aligned': errors.ate(a.est, a.ref, align=True)}
+    theta = out['aligned']['alignment']['theta']
+    out['h_raw'] = errors.heading_error(a.est, a.ref)
+    out['h_al'] = errors.heading_error(a.est, a.ref, theta)
+    out['r_t'] = relative_pose_error(a.t, a.est, a.ref, 1.0, 's')
+    out['r_d'] = relative_pose_error(a.t, a.est, a.ref, 1.0, 'm')
+    t50r, p50r = tum.read_tum(files['ref50'])
+    t10r, p10r = tum.read_tum(files['est10'])
+    out['interp'] = metrics.evaluate_trajectory(t10r, p10r, t50r, p50r, max_gap=0.05)
+    return out
+
+
+def evo_jobs(ape, rpe, files, n):
+    """``[(name, evo tool, its arguments, our numbers, extra)]``: every comparison."""
+    ref_f, est_f, ref50_f, est10_f = files['ref'], files['est'], files['ref50'], files['est10']
 
     def heading(h):
         return {'rmse': h['rms'], 'mean': h['mean_abs'], 'max': h['max_abs']}
@@ -154,58 +153,65 @@ def main(argv=None):
     def stats(d):
         return dict((k, d[k]) for k in STATS)
 
-    jobs = [
-        ('ape_raw', ape, ['tum', ref_f, est_f], stats(raw), None),
-        ('ape_aligned', ape, ['tum', ref_f, est_f, '--align'], stats(aligned), 'alignment'),
-        ('heading_raw', ape, ['tum', ref_f, est_f, '-r', 'angle_rad'], heading(h_raw), None),
+    return [
+        ('ape_raw', ape, ['tum', ref_f, est_f], stats(n['raw']), None),
+        ('ape_aligned', ape, ['tum', ref_f, est_f, '--align'], stats(n['aligned']),
+         'alignment'),
+        ('heading_raw', ape, ['tum', ref_f, est_f, '-r', 'angle_rad'], heading(n['h_raw']),
+         None),
         ('heading_aligned', ape, ['tum', ref_f, est_f, '-r', 'angle_rad', '--align'],
-         heading(h_al), None),
+         heading(n['h_al']), None),
         ('rpe_time_trans', rpe, ['tum', ref_f, est_f, '-r', 'trans_part', '--delta', '10',
-                                 '--delta_unit', 'f', '--all_pairs'], stats(r_t['trans']), None),
+                                 '--delta_unit', 'f', '--all_pairs'],
+         stats(n['r_t']['trans']), None),
         ('rpe_time_rot', rpe, ['tum', ref_f, est_f, '-r', 'angle_rad', '--delta', '10',
-                               '--delta_unit', 'f', '--all_pairs'], stats(r_t['rot']), None),
+                               '--delta_unit', 'f', '--all_pairs'], stats(n['r_t']['rot']), None),
         ('rpe_dist_trans', rpe, ['tum', ref_f, est_f, '-r', 'trans_part', '--delta', '1',
                                  '--delta_unit', 'm', '--all_pairs', '--pairs_from_reference'],
-         stats(r_d['trans']), None),
+         stats(n['r_d']['trans']), None),
         ('rpe_dist_rot', rpe, ['tum', ref_f, est_f, '-r', 'angle_rad', '--delta', '1',
                                '--delta_unit', 'm', '--all_pairs', '--pairs_from_reference'],
-         stats(r_d['rot']), None),
+         stats(n['r_d']['rot']), None),
         ('ape_interp_raw', ape, ['tum', ref50_f, est10_f, '--sync_method', 'interpolation',
-                                 '--t_max_diff', '0.02'], stats(interp['ate_raw']), None),
+                                 '--t_max_diff', '0.02'], stats(n['interp']['ate_raw']), None),
         ('ape_interp_aligned', ape, ['tum', ref50_f, est10_f, '--sync_method', 'interpolation',
                                      '--t_max_diff', '0.02', '--align'],
-         stats(interp['ate_aligned']), None),
+         stats(n['interp']['ate_aligned']), None),
     ]
-    cases = []
-    evo_error = False
-    for name, tool, evo_args, ours, extra in jobs:
-        start = time.time()
-        try:
-            evo_stats, members, cmd = run_evo(tool, evo_args, work, name)
-        except (RuntimeError, OSError, subprocess.TimeoutExpired, KeyError, ValueError) as err:
-            cases.append({'name': name, 'cmd': '', 'rows': [], 'failed': [], 'error': str(err),
-                          'time': time.time() - start})
-            evo_error = True
-            continue
-        ours = dict(ours)
-        theirs = dict(evo_stats)
-        if extra == 'alignment':
-            m = np.load(io.BytesIO(members['alignment_transformation_sim3.npy']))
-            theirs['theta'] = math.atan2(m[1, 0], m[0, 0])
-            theirs['tx'], theirs['ty'] = m[0, 3], m[1, 3]
-            ours['theta'] = aligned['alignment']['theta']
-            ours['tx'], ours['ty'] = aligned['alignment']['tx'], aligned['alignment']['ty']
-        if name in ('rpe_time_trans', 'rpe_dist_trans'):
-            n_evo = np.load(io.BytesIO(members['error_array.npy'])).size
-            ours['n_pairs'] = (r_t if name == 'rpe_time_trans' else r_d)['n_pairs']
-            theirs['n_pairs'] = n_evo
-        if name == 'ape_interp_raw':
-            ours['n'] = interp['n_associated']
-            theirs['n'] = np.load(io.BytesIO(members['error_array.npy'])).size
-        case = compare(name, ours, theirs, cmd)
-        case['time'] = time.time() - start
-        cases.append(case)
 
+
+def run_case(job, work, n):
+    """Run one comparison of :func:`evo_jobs`; its test-case dict (see :func:`compare`)."""
+    name, tool, evo_args, ours, extra = job
+    start = time.time()
+    try:
+        evo_stats, members, cmd = run_evo(tool, evo_args, work, name)
+    except (RuntimeError, OSError, subprocess.TimeoutExpired, KeyError, ValueError) as err:
+        return {'name': name, 'cmd': '', 'rows': [], 'failed': [], 'error': str(err),
+                'time': time.time() - start}
+    ours = dict(ours)
+    theirs = dict(evo_stats)
+    if extra == 'alignment':
+        m = np.load(io.BytesIO(members['alignment_transformation_sim3.npy']))
+        theirs['theta'] = math.atan2(m[1, 0], m[0, 0])
+        theirs['tx'], theirs['ty'] = m[0, 3], m[1, 3]
+        al = n['aligned']['alignment']
+        ours['theta'] = al['theta']
+        ours['tx'], ours['ty'] = al['tx'], al['ty']
+    if name in ('rpe_time_trans', 'rpe_dist_trans'):
+        n_evo = np.load(io.BytesIO(members['error_array.npy'])).size
+        ours['n_pairs'] = (n['r_t'] if name == 'rpe_time_trans' else n['r_d'])['n_pairs']
+        theirs['n_pairs'] = n_evo
+    if name == 'ape_interp_raw':
+        ours['n'] = n['interp']['n_associated']
+        theirs['n'] = np.load(io.BytesIO(members['error_array.npy'])).size
+    case = compare(name, ours, theirs, cmd)
+    case['time'] = time.time() - start
+    return case
+
+
+def print_cases(cases):
+    """Print every case and the summary line; the number of cases that did not pass."""
     n_fail = 0
     for c in cases:
         status = 'ERROR' if c['error'] else ('FAIL' if c['failed'] else 'PASS')
@@ -218,9 +224,28 @@ def main(argv=None):
             print('    ' + c['error'].replace('\n', '\n    '))
     print('evo agreement: %d of %d comparisons agree to %.0e relative'
           % (len(cases) - n_fail, len(cases), RTOL))
+    return n_fail
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    ap.add_argument('--evo-bin', required=True, help='directory with evo_ape and evo_rpe')
+    ap.add_argument('--work', default=None, help='scratch directory (default: a temporary one)')
+    ap.add_argument('--junit', default=None, help='write a JUnit XML file here')
+    ap.add_argument('--seed', type=int, default=7)
+    args = ap.parse_args(argv)
+    work = args.work or tempfile.mkdtemp(prefix='evo_agreement_')
+    if not os.path.isdir(work):
+        os.makedirs(work)
+    files = write_inputs(work, args.seed)
+    numbers = our_numbers(files)
+    jobs = evo_jobs(os.path.join(args.evo_bin, 'evo_ape'), os.path.join(args.evo_bin, 'evo_rpe'),
+                    files, numbers)
+    cases = [run_case(job, work, numbers) for job in jobs]
+    n_fail = print_cases(cases)
     if args.junit:
         write_junit(args.junit, cases)
-    if evo_error:
+    if any(c['error'] for c in cases):
         return 2
     return 1 if n_fail else 0
 

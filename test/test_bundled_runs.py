@@ -22,7 +22,7 @@ import pytest
 from ar_markers_correction.datasets import bundled
 from ar_markers_correction.sim import simulator
 from ar_markers_correction.filters.angles import wrap_angle
-from ar_markers_correction.evaluation.metrics import nees_band
+from ar_markers_correction.evaluation.consistency import nees_band
 from ar_markers_correction.core.pipeline_runner import run_simulation
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

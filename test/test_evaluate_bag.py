@@ -1,4 +1,4 @@
-"""End-to-end test of the bag evaluation (bag_io + evaluation + scripts/evaluate).
+"""End-to-end test of the bag evaluation (tools.bag_io + tools.evaluate + scripts/evaluate).
 
 Writes small bags with the rosbag Python API (no roscore). Skipped cleanly when rosbag or the
 package's generated messages (``make build``, then source build_ws/devel/setup.bash) are not
@@ -31,8 +31,8 @@ except ImportError:  # pragma: no cover - depends on the machine
 from nav_msgs.msg import Odometry  # noqa: E402
 from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
-from ar_markers_correction.evaluation import evaluation
-from ar_markers_correction.evaluation import metrics  # noqa: E402
+from ar_markers_correction.evaluation import evaluation, metrics, outputs, tum  # noqa: E402
+from ar_markers_correction.tools import evaluate  # noqa: E402
 from ar_markers_correction.filters.angles import wrap_angle  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -151,7 +151,7 @@ def run_and_bag(tmp_path_factory):
 def test_evaluate_bag_numbers_files_and_plot(run_and_bag):
     run, path, d = run_and_bag
     out = str(d / 'out')
-    report = evaluation.evaluate_bag(path, world=WORLD, out_dir=out)
+    report = evaluate.evaluate_bag(path, world=WORLD, out_dir=out)
     est, odo = report['trajectories']['estimate'], report['trajectories']['odom']
     # the late pose is a sample of its own, sorted in; the duplicate stamp kept its last
     # pose; the numbers equal metrics' on the same arrays
@@ -188,13 +188,13 @@ def test_evaluate_bag_numbers_files_and_plot(run_and_bag):
         loaded = json.load(f, parse_constant=lambda c: pytest.fail('non-JSON constant ' + c))
     assert loaded['trajectories']['estimate']['ate_raw']['rmse'] == pytest.approx(
         est['ate_raw']['rmse'])
-    t_tum, p_tum = metrics.read_tum(os.path.join(out, 'trajectory_truth.tum'))
+    t_tum, p_tum = tum.read_tum(os.path.join(out, 'trajectory_truth.tum'))
     assert np.allclose(t_tum - T0, run['t'], atol=1e-6)
     assert np.allclose(p_tum[:, :2], run['truth'][:, :2], atol=1e-8)
     with open(os.path.join(out, 'plot.png'), 'rb') as f:
         png = f.read()
     assert png[:8] == b'\x89PNG\r\n\x1a\n' and len(png) > 20000
-    table = evaluation.format_table(report)
+    table = outputs.format_table(report)
     assert 'ATE SE(2)-aligned RMSE (m)' in table and 'map: 3 of 6 true markers' in table
 
 
@@ -203,12 +203,12 @@ def test_truth_markers_topic_is_used_when_present(tmp_path, ns_prefix):
     run = synthetic_run(1)
     path = str(tmp_path / 'with_markers.bag')
     write_run_bag(path, run, with_truth_markers=True, ns_prefix=ns_prefix)
-    report = evaluation.evaluate_bag(path)                     # default /ground_truth/markers
+    report = evaluate.evaluate_bag(path)                     # default /ground_truth/markers
     assert report['map']['source'] == 'topic /ground_truth/markers'
     assert report['map']['missing'] == [18, 21, 22]
     assert report['map']['rmse_raw'] < 0.1                     # text labels were ignored
-    explicit = evaluation.evaluate_bag(path, truth_map_topic='/turtlebotEKF/map',
-                                       out_dir=str(tmp_path / 'out'))   # plotted too
+    explicit = evaluate.evaluate_bag(path, truth_map_topic='/turtlebotEKF/map',
+                                     out_dir=str(tmp_path / 'out'))   # plotted too
     assert explicit['map']['rmse_raw'] == 0.0 and explicit['map']['extra'] == []
     assert os.path.getsize(explicit['outputs']['plot']) > 20000
 
@@ -216,8 +216,8 @@ def test_truth_markers_topic_is_used_when_present(tmp_path, ns_prefix):
 def test_missing_truth_is_a_clear_error(tmp_path):
     path = str(tmp_path / 'no_truth.bag')
     write_run_bag(path, synthetic_run(2), with_truth=False)
-    with pytest.raises(evaluation.EvaluationError, match='no ground truth on /odom'):
-        evaluation.evaluate_bag(path, world=WORLD)
+    with pytest.raises(evaluate.EvaluationError, match='no ground truth on /odom'):
+        evaluate.evaluate_bag(path, world=WORLD)
 
 
 def test_cli_json_and_exit_status(run_and_bag):
@@ -231,7 +231,7 @@ def test_cli_json_and_exit_status(run_and_bag):
     rep = json.loads(r.stdout)
     assert rep['map']['matched'] == [17, 19, 20]
     assert sorted(os.listdir(out)) == ['report.json', 'trajectory_estimate.tum',
-                                      'trajectory_odom.tum', 'trajectory_truth.tum']
+                                       'trajectory_odom.tum', 'trajectory_truth.tum']
     r = subprocess.run([sys.executable, script, path, '--truth-topic', '/nope'],
                        stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                        universal_newlines=True, timeout=120)

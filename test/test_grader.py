@@ -1,4 +1,4 @@
-"""The practice grader (ar_markers_correction.evaluation.grader), the skeleton and the notebook.
+"""The practice grader (ar_markers_correction.evaluation.grader, tools.grade_practice).
 
 * the reference implementation (the package's classes, re-exported by
   test/data/practice_reference.py) scores full marks, exit status 0;
@@ -6,26 +6,27 @@
 * a copy of the reference with one seeded bug (a sign flipped in H of the SLAM class) fails
   exactly the checks that depend on H;
 * exceptions, slow methods and import errors are failures in the report, not crashes;
-* the notebook is valid, every code cell compiles, its skeleton cells and the template have
-  the reference's class and method signatures.
+* the simulated run of the practice and the pipeline over it.
+
+The notebook and the skeletons: test_practice_notebook.py.
 """
-import ast
-import inspect
 import io
 import os
 import shutil
 import textwrap
 
 import numpy as np
-import pytest
 
 from ar_markers_correction import filters
-from ar_markers_correction.evaluation import grader
+from ar_markers_correction.evaluation.grader.checks import SLAM, check_names
+from ar_markers_correction.evaluation.grader.load import load_student, reference_classes
+from ar_markers_correction.evaluation.grader.report import grade, grade_file
+from ar_markers_correction.evaluation.grader.simulated_run import practice_run, run_filters
+from ar_markers_correction.tools.grade_practice import main as grade_practice_main
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 TEMPLATE = os.path.join(ROOT, 'practice', 'student_template.py')
-NOTEBOOK = os.path.join(ROOT, 'practice', 'ekf_slam_practice.ipynb')
 REFERENCE = os.path.join(HERE, 'data', 'practice_reference.py')
 
 H_ROW_OLD = 'H_c = np.array([[-c, -sn, -sn * dlx + c * dly, c, sn],'
@@ -37,7 +38,7 @@ H_DEPENDENT = {'TurtlebotEkfSlam: calculate_H',
 
 def run_main(argv):
     out = io.StringIO()
-    rc = grader.main(argv, stream=out)
+    rc = grade_practice_main(argv, stream=out)
     return rc, out.getvalue()
 
 
@@ -60,11 +61,9 @@ def buggy_copy(tmp_path, old, new):
     return str(student)
 
 
-# ------------------------------------------------------------------------------ grading
-
 def test_reference_scores_full_marks():
     rc, out = run_main([REFERENCE])
-    total = len(grader.check_names())
+    total = len(check_names())
     assert rc == 0, out
     assert 'Score: %d/%d - full marks' % (total, total) in out
     assert 'FAIL' not in out
@@ -74,23 +73,23 @@ def test_reference_scores_full_marks():
 def test_skeleton_scores_zero_with_a_readable_report():
     rc, out = run_main([TEMPLATE])
     assert rc == 1
-    assert 'Score: 0/%d' % len(grader.check_names()) in out
+    assert 'Score: 0/%d' % len(check_names()) in out
     assert 'PASS' not in out
     assert 'Traceback' not in out
-    report = grader.grade_file(TEMPLATE)
-    assert report.passed == 0 and report.total == len(grader.check_names())
+    report = grade_file(TEMPLATE)
+    assert report.passed == 0 and report.total == len(check_names())
     for r in report.results:
         assert r.message, r                       # every failure says why
         assert '\n' not in r.message
     msg = dict(((r.section, r.name), r.message) for r in report.results)
     assert 'not implemented yet?' in msg[('TurtlebotVelocityEkf', 'calculate_A')]
-    assert 'returned None' in msg[(grader.SLAM, 'compatibilityTest rejects z^T Z^-1 z = 10 > '
-                                                '9.21 (99 %, 2 dof)')]
+    assert 'returned None' in msg[(SLAM, 'compatibilityTest rejects z^T Z^-1 z = 10 > '
+                                         '9.21 (99 %, 2 dof)')]
 
 
 def test_seeded_bug_fails_exactly_the_checks_that_depend_on_it(tmp_path):
     student = buggy_copy(tmp_path, H_ROW_OLD, H_ROW_BUG)
-    report = grader.grade_file(student)
+    report = grade_file(student)
     assert set(report.failed_names()) == H_DEPENDENT, report.text()
     text = report.text()
     # the first wrong number of H, its index and the expected value
@@ -125,9 +124,9 @@ def test_exceptions_none_shapes_and_slow_methods_are_failures(tmp_path):
             def calculate_G_y(self, y_):
                 return None
         '''))
-    classes, notes = grader.load_student(str(student))
+    classes, notes = load_student(str(student))
     assert not notes
-    report = grader.grade(classes, run=False, timeout=1.0, student_files=[str(student)])
+    report = grade(classes, run=False, timeout=1.0, student_files=[str(student)])
     msg = dict(((r.section, r.name), r.message) for r in report.results if not r.passed)
     a = msg[('TurtlebotVelocityEkf', 'calculate_A')]
     assert a.startswith('raised ValueError: not done') and 'half_done.py, line 9' in a, a
@@ -150,104 +149,14 @@ def test_a_file_that_does_not_import_is_reported(tmp_path):
 
 
 def test_practice_run_and_run_filters():
-    data = grader.practice_run('cirs_real', seed=1, duration=20.0)
-    assert grader.practice_run('cirs_real', seed=1, duration=20.0) is data     # cached
+    data = practice_run('cirs_real', seed=1, duration=20.0)
+    assert practice_run('cirs_real', seed=1, duration=20.0) is data     # cached
     assert data.truth.shape == data.odom_twist.shape == (len(data.t), 3)
     assert np.allclose(data.odom_pose[0], data.truth[0])
     assert data.frames and all(len(m[1]) == 2 and m[2].shape == (2, 2)
                                for _, ms in data.frames for m in ms)
-    res = grader.run_filters(data, grader.reference_classes())
+    res = run_filters(data, reference_classes())
     assert res['pose'].shape == data.truth.shape
     assert res['ate'] < 0.05, res['ate']
     assert set(res['landmarks']) <= set(int(i) for i in data.marker_ids)
     assert len(res['landmarks']) >= 3
-
-
-# ------------------------------------------------------------------------ the notebook
-
-def notebook():
-    nbformat = pytest.importorskip('nbformat')
-    return nbformat, nbformat.read(NOTEBOOK, as_version=4)
-
-
-def test_notebook_is_valid_and_every_code_cell_compiles():
-    nbformat, nb = notebook()
-    nbformat.validate(nb)
-    code = [c for c in nb.cells if c.cell_type == 'code']
-    assert len(code) >= 8
-    for i, cell in enumerate(code):
-        assert cell.outputs == [] and cell.execution_count is None, 'cell %d has outputs' % i
-        compile(cell.source, 'notebook code cell %d' % i, 'exec')
-    text = '\n'.join(c.source for c in nb.cells if c.cell_type == 'markdown')
-    for needle in ('Joseph', 'chi^2', 'G_R', 'G_y', 'P_{LL}', 'P_{LR}', 'filter_file'):
-        assert needle in text, needle
-
-
-def test_notebook_grader_cells_are_the_class_cells_only():
-    _, nb = notebook()
-    cells = grader.notebook_cells(NOTEBOOK)
-    sources = [s for _, s in cells]
-    defined = set()
-    for s in sources:
-        tree = ast.parse(s)
-        defined.update(n.name for n in tree.body if isinstance(n, ast.ClassDef))
-        assert 'run_filters' not in s and 'plt.' not in s
-    assert defined == set(grader.CLASS_NAMES)
-    classes, notes = grader.load_student(NOTEBOOK)
-    assert not notes and list(classes) == list(grader.CLASS_NAMES)
-    report = grader.grade(classes, run=False)
-    assert report.passed == 0
-
-
-def test_notebook_export_gives_a_filter_file(tmp_path):
-    out = str(tmp_path / 'mine.py')
-    rc, text = run_main(['--export', out, NOTEBOOK])
-    assert rc == 0 and 'written' in text
-    classes, notes = grader.load_student(out)
-    assert not notes and list(classes) == list(grader.CLASS_NAMES)
-
-
-def skeleton_classes():
-    """(label, {name: class}) of the template and of the notebook's skeleton cells."""
-    tmpl, _ = grader.load_student(TEMPLATE)
-    out = [('student_template.py', tmpl)]
-    if os.path.exists(NOTEBOOK):
-        try:
-            import nbformat  # noqa: F401
-            nbc, _ = grader.load_student(NOTEBOOK)
-            out.append(('ekf_slam_practice.ipynb', nbc))
-        except ImportError:
-            pass
-    return out
-
-
-def test_skeletons_have_the_reference_signatures():
-    ref = grader.reference_classes()
-    for label, classes in skeleton_classes():
-        assert list(classes) == list(grader.CLASS_NAMES), label
-        assert grader.signature_differences(classes) == [], label
-        for cname, cls in classes.items():
-            # the practice's methods, each with the reference's exact signature
-            for m in grader.PRACTICE_METHODS[cname]:
-                assert inspect.signature(getattr(cls, m)) == \
-                    inspect.signature(getattr(ref[cname], m)), (label, cname, m)
-            # and nothing public the reference does not have
-            for m, v in vars(cls).items():
-                if m.startswith('_') and m != '__init__':
-                    continue
-                assert hasattr(ref[cname], m), (label, cname, m)
-                if inspect.isfunction(v):
-                    assert inspect.signature(v) == inspect.signature(getattr(ref[cname], m)), \
-                        (label, cname, m)
-            # the same class hierarchy
-            if cname != 'ExtendedKalmanFilter':
-                assert issubclass(cls, classes['ExtendedKalmanFilter']), (label, cname)
-
-
-def test_template_and_notebook_hold_the_same_skeleton():
-    if len(skeleton_classes()) < 2:
-        pytest.skip('nbformat missing')
-    with open(TEMPLATE) as f:
-        template = f.read()
-    for _, source in grader.notebook_cells(NOTEBOOK):
-        assert source.strip() in template, source[:80]

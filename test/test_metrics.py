@@ -1,10 +1,14 @@
-"""Unit tests of ar_markers_correction.evaluation.metrics: closed forms and independent computations."""
+"""Unit tests of the trajectory and map metrics of ar_markers_correction.evaluation (association,
+alignment, errors, rpe, consistency, landmark_map, tum, metrics): closed forms and independent
+computations."""
 import math
 
 import numpy as np
 import pytest
 
-from ar_markers_correction.evaluation import metrics
+from ar_markers_correction.core.transforms import rot2
+from ar_markers_correction.evaluation import (alignment, association, consistency, errors,
+                                              landmark_map, metrics, rpe, tum)
 from ar_markers_correction.filters.angles import wrap_angle
 from ar_markers_correction.filters.gating import chi2_threshold
 
@@ -39,8 +43,8 @@ def test_rigidly_moved_trajectory_aligns_back_with_the_transform_recovered():
     t, ref = curvy_trajectory()
     theta, tr = 2.5, np.array([3.0, -1.0])
     est = se2_apply(theta, tr, ref)               # est = T ref, so ref = T^-1 est
-    raw = metrics.ate(est, ref)
-    al = metrics.ate(est, ref, align=True)
+    raw = errors.ate(est, ref)
+    al = errors.ate(est, ref, align=True)
     assert raw['rmse'] > 1.0
     assert al['rmse'] < 1e-9 and al['max'] < 1e-9
     inv_theta = -theta
@@ -49,18 +53,18 @@ def test_rigidly_moved_trajectory_aligns_back_with_the_transform_recovered():
     assert al['alignment']['theta'] == pytest.approx(inv_theta, abs=1e-12)
     assert al['alignment']['tx'] == pytest.approx(inv_tr[0], abs=1e-9)
     assert al['alignment']['ty'] == pytest.approx(inv_tr[1], abs=1e-9)
-    assert metrics.heading_error(est, ref, al['alignment']['theta'])['rms'] < 1e-12
-    assert metrics.heading_error(est, ref)['rms'] == pytest.approx(abs(wrap_angle(theta)))
+    assert errors.heading_error(est, ref, al['alignment']['theta'])['rms'] < 1e-12
+    assert errors.heading_error(est, ref)['rms'] == pytest.approx(abs(wrap_angle(theta)))
 
 
 def test_alignment_is_the_least_squares_optimum_of_noisy_points():
     rng = np.random.RandomState(3)
     a = rng.uniform(-5, 5, size=(50, 2))
-    b = metrics.transform_points(a, -1.1, [0.5, 2.0]) + 0.2 * rng.randn(50, 2)
-    theta, tr = metrics.align_se2(a, b)
+    b = alignment.transform_points(a, -1.1, [0.5, 2.0]) + 0.2 * rng.randn(50, 2)
+    theta, tr = alignment.align_se2(a, b)
 
     def cost(th, t):
-        return np.sum((metrics.transform_points(a, th, t) - b) ** 2)
+        return np.sum((alignment.transform_points(a, th, t) - b) ** 2)
     best = cost(theta, tr)
     for d in (1e-4, -1e-4):                       # every perturbation costs more
         assert cost(theta + d, tr) > best
@@ -68,29 +72,30 @@ def test_alignment_is_the_least_squares_optimum_of_noisy_points():
         assert cost(theta, tr + [0.0, d]) > best
     # and it is a proper rotation: a mirrored set cannot be aligned onto
     mirrored = a * [1.0, -1.0]
-    th_m, tr_m = metrics.align_se2(a, mirrored)
-    assert np.sum((metrics.transform_points(a, th_m, tr_m) - mirrored) ** 2) > 1.0
+    th_m, tr_m = alignment.align_se2(a, mirrored)
+    assert np.sum((alignment.transform_points(a, th_m, tr_m) - mirrored) ** 2) > 1.0
 
 
 def test_constant_offset_gives_the_offset_raw_and_zero_aligned():
     t, ref = curvy_trajectory()
     est = ref + [0.3, 0.4, 0.0]
-    raw = metrics.ate(est, ref)
+    raw = errors.ate(est, ref)
     for key in ('rmse', 'mean', 'median', 'max', 'min'):
         assert raw[key] == pytest.approx(0.5, abs=1e-12)
     assert raw['std'] == pytest.approx(0.0, abs=1e-12)
-    al = metrics.ate(est, ref, align=True)
+    al = errors.ate(est, ref, align=True)
     assert al['rmse'] < 1e-12
     assert al['alignment']['theta'] == pytest.approx(0.0, abs=1e-12)
-    assert (al['alignment']['tx'], al['alignment']['ty']) == (pytest.approx(-0.3), pytest.approx(-0.4))
+    assert (al['alignment']['tx'], al['alignment']['ty']) == (pytest.approx(-0.3),
+                                                              pytest.approx(-0.4))
 
 
 def test_error_stats_closed_form():
-    s = metrics.error_stats([1.0, 2.0, 3.0, 10.0])
+    s = errors.error_stats([1.0, 2.0, 3.0, 10.0])
     assert s['rmse'] == pytest.approx(math.sqrt(114.0 / 4.0))
     assert (s['mean'], s['median'], s['min'], s['max'], s['n']) == (4.0, 2.5, 1.0, 10.0, 4)
     assert s['std'] == pytest.approx(math.sqrt((9 + 4 + 1 + 36) / 4.0))
-    assert math.isnan(metrics.error_stats([])['rmse']) and metrics.error_stats([])['n'] == 0
+    assert math.isnan(errors.error_stats([])['rmse']) and errors.error_stats([])['n'] == 0
 
 
 # -- association -----------------------------------------------------------------------------
@@ -101,7 +106,7 @@ def test_interpolation_is_exact_for_linear_motion_with_yaw_through_pi():
     ref = np.column_stack([1.0 + 0.5 * s, -2.0 + 0.2 * s, wrap_angle(2.8 + 0.3 * s)])
     rng = np.random.RandomState(0)
     tq = np.sort(rng.uniform(t_ref[0], t_ref[-1], 200))
-    poses, valid = metrics.interpolate_poses(t_ref, ref, tq, max_gap=0.15)
+    poses, valid = association.interpolate_poses(t_ref, ref, tq, max_gap=0.15)
     assert valid.all()
     sq = tq - 50.0
     assert np.allclose(poses[:, 0], 1.0 + 0.5 * sq, atol=1e-12)
@@ -113,10 +118,10 @@ def test_association_respects_max_gap_range_and_exact_stamps():
     t_ref = np.array([0.0, 0.1, 0.2, 1.2, 1.3])            # a 1 s hole between 0.2 and 1.2
     ref = np.column_stack([t_ref, np.zeros(5), np.zeros(5)])
     t_est = np.array([-0.05, 0.05, 0.2, 0.7, 1.2, 1.25, 1.4])
-    a = metrics.associate(t_est, np.zeros((7, 3)), t_ref, ref, max_gap=0.15)
+    a = association.associate(t_est, np.zeros((7, 3)), t_ref, ref, max_gap=0.15)
     assert list(a.index) == [1, 2, 4, 5]                     # outside, in the hole: dropped
     assert np.allclose(a.ref[:, 0], [0.05, 0.2, 1.2, 1.25])
-    a = metrics.associate(t_est, np.zeros((7, 3)), t_ref, ref, max_gap=2.0)
+    a = association.associate(t_est, np.zeros((7, 3)), t_ref, ref, max_gap=2.0)
     assert list(a.index) == [1, 2, 3, 4, 5]
 
 
@@ -128,7 +133,7 @@ def test_association_respects_max_gap_range_and_exact_stamps():
 ])
 def test_yaw_interpolates_along_the_short_arc(y0, y1, expected):
     ref = np.array([[0.0, 0.0, y0], [0.0, 0.0, y1]])
-    poses, valid = metrics.interpolate_poses([0.0, 1.0], ref, [0.5], max_gap=1.0)
+    poses, valid = association.interpolate_poses([0.0, 1.0], ref, [0.5], max_gap=1.0)
     assert valid[0]
     assert wrap_angle(poses[0, 2] - expected) == pytest.approx(0.0, abs=1e-12)
     assert -math.pi <= poses[0, 2] < math.pi
@@ -137,9 +142,9 @@ def test_yaw_interpolates_along_the_short_arc(y0, y1, expected):
 def test_heading_and_pose_errors_wrap():
     est = np.array([[0.0, 0.0, math.pi - 0.01], [0.0, 0.0, -math.pi + 0.02], [0, 0, 0.5]])
     ref = np.array([[0.0, 0.0, -math.pi + 0.01], [0.0, 0.0, math.pi - 0.02], [0, 0, 0.2]])
-    e = metrics.pose_errors(est, ref)
+    e = errors.pose_errors(est, ref)
     assert np.allclose(e[:, 2], [-0.02, 0.04, 0.3], atol=1e-12)
-    h = metrics.heading_error(est, ref)
+    h = errors.heading_error(est, ref)
     assert h['rms'] == pytest.approx(math.sqrt((0.02 ** 2 + 0.04 ** 2 + 0.3 ** 2) / 3), abs=1e-12)
     assert h['max_abs'] == pytest.approx(0.3, abs=1e-12)
 
@@ -148,12 +153,12 @@ def test_sort_trajectory_sorts_and_keeps_the_last_duplicate():
     t = [2.0, 1.0, 2.0, 3.0, float('nan')]
     poses = np.arange(15, dtype=float).reshape(5, 3)
     cov = np.arange(5)
-    ts, ps, cs = metrics.sort_trajectory(t, poses, cov)
+    ts, ps, cs = association.sort_trajectory(t, poses, cov)
     assert list(ts) == [1.0, 2.0, 3.0]
     assert list(ps[:, 0]) == [3.0, 6.0, 9.0]
     assert list(cs) == [1, 2, 3]
     with pytest.raises(ValueError, match='increase strictly'):
-        metrics.check_trajectory([0.0, 1.0, 1.0], np.zeros((3, 3)))
+        association.check_trajectory([0.0, 1.0, 1.0], np.zeros((3, 3)))
 
 
 # -- RPE -------------------------------------------------------------------------------------
@@ -162,16 +167,16 @@ def test_rpe_of_a_constant_speed_error():
     t = 0.1 * np.arange(201)
     ref = np.column_stack([0.5 * t, np.zeros_like(t), np.zeros_like(t)])
     est = np.column_stack([0.55 * t, np.zeros_like(t), np.zeros_like(t)])   # 0.05 m/s drift
-    r = metrics.rpe(t, est, ref, delta=1.0, unit='s')
+    r = rpe.rpe(t, est, ref, delta=1.0, unit='s')
     assert r['n_pairs'] == 201 - 10
     assert r['trans']['rmse'] == pytest.approx(0.05, abs=1e-9)
     assert r['trans']['max'] == pytest.approx(0.05, abs=1e-9)
     assert r['rot']['max'] == pytest.approx(0.0, abs=1e-12)
-    d = metrics.rpe(t, est, ref, delta=1.0, unit='m', rel_tol=0.01)          # 1 m of truth = 2 s
+    d = rpe.rpe(t, est, ref, delta=1.0, unit='m', rel_tol=0.01)          # 1 m of truth = 2 s
     assert d['n_pairs'] == 201 - 20
     assert d['trans']['rmse'] == pytest.approx(0.1, abs=1e-9)
     # evo's 10 % distance tolerance also takes the 0.9 m and 0.95 m pairs at the end
-    d = metrics.rpe(t, est, ref, delta=1.0, unit='m')
+    d = rpe.rpe(t, est, ref, delta=1.0, unit='m')
     assert d['n_pairs'] == 201 - 20 + 2 and d['trans']['min'] == pytest.approx(0.09, abs=1e-9)
 
 
@@ -179,7 +184,7 @@ def test_rpe_of_a_constant_turn_rate_error():
     t = 0.02 * np.arange(501)
     ref = np.column_stack([np.zeros_like(t), np.zeros_like(t), wrap_angle(0.8 * t)])
     est = np.column_stack([np.zeros_like(t), np.zeros_like(t), wrap_angle(0.83 * t)])
-    r = metrics.rpe(t, est, ref, delta=1.0, unit='s')
+    r = rpe.rpe(t, est, ref, delta=1.0, unit='s')
     assert r['n_pairs'] == 501 - 50
     assert r['rot']['mean'] == pytest.approx(0.03, abs=1e-9)
     assert r['rot']['max'] == pytest.approx(0.03, abs=1e-9)
@@ -192,8 +197,8 @@ def test_rpe_matches_homogeneous_matrices_and_ignores_alignment():
     drift = np.cumsum(rng.randn(300, 3) * [0.01, 0.01, 0.005], axis=0)
     est = ref + drift
     est[:, 2] = wrap_angle(est[:, 2])
-    r = metrics.rpe(t, est, ref, 1.0, 's')
-    i, j = metrics.relative_pairs(t, 1.0, rel_tol=0.01)
+    r = rpe.rpe(t, est, ref, 1.0, 's')
+    i, j = rpe.relative_pairs(t, 1.0, rel_tol=0.01)
     assert i.size == 300 - 10 and np.all(j - i == 10)
     trans, rot = [], []
     for a, b in zip(i, j):
@@ -204,20 +209,20 @@ def test_rpe_matches_homogeneous_matrices_and_ignores_alignment():
         rot.append(abs(math.atan2(e[1, 0], e[0, 0])))
     assert r['trans']['rmse'] == pytest.approx(np.sqrt(np.mean(np.square(trans))), rel=1e-10)
     assert r['rot']['rmse'] == pytest.approx(np.sqrt(np.mean(np.square(rot))), rel=1e-10)
-    moved = metrics.rpe(t, se2_apply(1.3, [4.0, -2.0], est), ref, 1.0, 's')
+    moved = rpe.rpe(t, se2_apply(1.3, [4.0, -2.0], est), ref, 1.0, 's')
     assert moved['trans']['rmse'] == pytest.approx(r['trans']['rmse'], rel=1e-10)
     assert moved['rot']['rmse'] == pytest.approx(r['rot']['rmse'], rel=1e-10)
 
 
 def test_relative_pairs_tolerance_and_ties():
     s = np.array([0.0, 0.5, 0.5, 0.5, 1.0, 1.04, 3.0])
-    i, j = metrics.relative_pairs(s, 0.5, rel_tol=0.1)
+    i, j = rpe.relative_pairs(s, 0.5, rel_tol=0.1)
     # from 0: first of the 0.5 run; from the 0.5s: 1.0; from 1.0 and 1.04: nothing near 1.5
     assert list(zip(i, j)) == [(0, 1), (1, 4), (2, 4), (3, 4)]
-    i, j = metrics.relative_pairs([0.0, 1.05, 1.2], 1.0, rel_tol=0.01)
+    i, j = rpe.relative_pairs([0.0, 1.05, 1.2], 1.0, rel_tol=0.01)
     assert i.size == 0
     # equally far below and above the target: the earlier sample (numpy's argmin, as evo)
-    i, j = metrics.relative_pairs([0.0, 0.75, 1.25], 1.0, rel_tol=0.25)
+    i, j = rpe.relative_pairs([0.0, 0.75, 1.25], 1.0, rel_tol=0.25)
     assert list(zip(i, j)) == [(0, 1)]
 
 
@@ -233,34 +238,34 @@ def test_nees_of_samples_from_their_covariance_is_close_to_the_dof():
     n = 4000
     p = random_covariances(rng, n, 3)
     e = np.einsum('nij,nj->ni', np.linalg.cholesky(p), rng.randn(n, 3))
-    v = metrics.nees(e, p)
+    v = consistency.nees(e, p)
     ref = np.array([ei.dot(np.linalg.solve(pi, ei)) for ei, pi in zip(e[:50], p[:50])])
     assert np.allclose(v[:50], ref, rtol=1e-9)
-    s = metrics.nees_summary(v, 3)
+    s = consistency.nees_summary(v, 3)
     lo, hi = s['band']
     assert lo < 3.0 < hi and s['mean_in_band']
     assert abs(s['mean'] - 3.0) < 0.1
     assert s['median'] == pytest.approx(chi2_threshold(0.5, 3), abs=0.15)   # 2.366
     assert s['fraction_in_sample_band'] == pytest.approx(0.95, abs=0.015)
-    over = metrics.nees_summary(metrics.nees(2.0 * e, p), 3)              # overconfident x4
+    over = consistency.nees_summary(consistency.nees(2.0 * e, p), 3)              # overconfident x4
     assert not over['mean_in_band'] and over['mean'] > hi
 
 
 def test_nees_band_of_the_mean():
-    lo, hi = metrics.nees_band(1, 2)
+    lo, hi = consistency.nees_band(1, 2)
     assert (lo, hi) == (pytest.approx(-2 * math.log(0.975)), pytest.approx(-2 * math.log(0.025)))
-    lo, hi = metrics.nees_band(10000, 3)
+    lo, hi = consistency.nees_band(10000, 3)
     half = 1.959964 * math.sqrt(2.0 * 3 / 10000)             # normal approximation
     assert lo == pytest.approx(3.0 - half, abs=2e-3) and hi == pytest.approx(3.0 + half, abs=2e-3)
-    assert metrics.nees_band(100, 3)[1] == pytest.approx(chi2_threshold(0.975, 300) / 100)
+    assert consistency.nees_band(100, 3)[1] == pytest.approx(chi2_threshold(0.975, 300) / 100)
 
 
 def test_nees_marks_non_positive_definite_covariances():
     e = np.ones((3, 2))
     p = np.array([np.eye(2), np.diag([1.0, 0.0]), np.full((2, 2), np.nan)])
-    v = metrics.nees(e, p)
+    v = consistency.nees(e, p)
     assert v[0] == pytest.approx(2.0) and np.isnan(v[1]) and np.isnan(v[2])
-    s = metrics.nees_summary(v, 2)
+    s = consistency.nees_summary(v, 2)
     assert s['n'] == 1 and s['n_invalid'] == 2
 
 
@@ -269,7 +274,7 @@ def test_nees_marks_non_positive_definite_covariances():
 def test_evaluate_trajectory_on_offset_stamps():
     t_ref, ref = curvy_trajectory(500, dt=0.02)
     t_est = t_ref[::5] + 0.013                               # other stamps, inside the reference
-    true_at = metrics.interpolate_poses(t_ref, ref, t_est, 0.05)[0]
+    true_at = association.interpolate_poses(t_ref, ref, t_est, 0.05)[0]
     est = se2_apply(0.2, [0.1, -0.3], true_at[:-1])
     cov = np.tile(np.diag([0.01, 0.01, 0.001]), (est.shape[0], 1, 1))
     out = metrics.evaluate_trajectory(t_est[:-1], est, t_ref, ref, cov, max_gap=0.05)
@@ -292,10 +297,10 @@ def test_map_error_raw_aligned_missing_extra_and_nees():
     theta, tr = 0.1, np.array([0.2, -0.1])
     est = {}
     for mid in (20, 17, 19, 18):                             # 21 missing
-        est[mid] = (metrics.transform_points([truth[mid][:2]], theta, tr)[0], 0.01 * np.eye(2))
+        est[mid] = (alignment.transform_points([truth[mid][:2]], theta, tr)[0], 0.01 * np.eye(2))
     est[30] = (np.array([5.0, 5.0]), 0.01 * np.eye(2))        # extra
-    inverse = (-theta, -metrics.rotation_matrix(-theta).dot(tr))
-    out = metrics.map_error(est, truth, trajectory_alignment=inverse)
+    inverse = (-theta, -rot2(-theta).dot(tr))
+    out = landmark_map.map_error(est, truth, trajectory_alignment=inverse)
     assert out['matched'] == [17, 18, 19, 20]
     assert out['missing'] == [21] and out['extra'] == [30]
     errs = [np.hypot(*(est[m][0] - np.array(truth[m][:2]))) for m in out['matched']]
@@ -313,7 +318,7 @@ def test_landmark_nees_of_samples_from_their_covariance():
     e = np.einsum('nij,nj->ni', np.linalg.cholesky(p), rng.randn(3000, 2))
     truth = dict((k, (0.0, 0.0)) for k in range(3000))
     est = dict((k, (e[k], p[k])) for k in range(3000))
-    s = metrics.map_error(est, truth)['nees']
+    s = landmark_map.map_error(est, truth)['nees']
     assert s['band'][0] < 2.0 < s['band'][1] and s['mean_in_band']
 
 
@@ -325,14 +330,14 @@ def test_tum_round_trip(tmp_path):
     poses[0, 2] = math.pi - 1e-9
     poses[1, 2] = -math.pi
     path = str(tmp_path / 'traj.tum')
-    metrics.write_tum(path, t, poses)
+    tum.write_tum(path, t, poses)
     with open(path) as f:
-        rows = [l.split() for l in f if not l.startswith('#')]
+        rows = [ln.split() for ln in f if not ln.startswith('#')]
     assert len(rows) == 200 and all(len(r) == 8 for r in rows)
     q = np.array(rows, dtype=float)[:, 4:]
     assert np.allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-11)
     assert np.all(np.array(rows, dtype=float)[:, 3] == 0.0)
-    t2, p2 = metrics.read_tum(path)
+    t2, p2 = tum.read_tum(path)
     assert np.allclose(t2, t, atol=1e-6, rtol=0)
     assert np.allclose(p2[:, :2], poses[:, :2], atol=1e-9, rtol=0)
     assert np.allclose(wrap_angle(p2[:, 2] - poses[:, 2]), 0.0, atol=1e-11)
@@ -342,7 +347,7 @@ def test_read_tum_names_the_bad_line(tmp_path):
     path = tmp_path / 'bad.tum'
     path.write_text('# comment\n\n1 0 0 0 0 0 0 1\n2 0 0 0 0 0 1\n')
     with pytest.raises(ValueError, match=r'bad.tum:4'):
-        metrics.read_tum(str(path))
+        tum.read_tum(str(path))
 
 
 def test_quaternion_yaw_of_a_tilted_quaternion():
@@ -353,4 +358,4 @@ def test_quaternion_yaw_of_a_tilted_quaternion():
     x2, y2, z2, w2 = qr
     q = [w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2, w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
          w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2, w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2]
-    assert metrics.quaternions_to_yaw([q])[0] == pytest.approx(0.7, abs=1e-12)
+    assert tum.quaternions_to_yaw([q])[0] == pytest.approx(0.7, abs=1e-12)

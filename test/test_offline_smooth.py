@@ -16,6 +16,7 @@ pytest.importorskip('ar_markers_correction.msg')
 
 from ar_markers_correction.datasets import bundled
 from ar_markers_correction.evaluation import evaluation
+from ar_markers_correction.tools import evaluate  # noqa: E402
 from ar_markers_correction.sim import simulator  # noqa: E402
 from ar_markers_correction.tools.offline import run_bag  # noqa: E402
 from ar_markers_correction.tools.sim_bag import mount_args, write_bag  # noqa: E402
@@ -67,9 +68,9 @@ def test_smoothed_topics_stamps_and_accuracy(sim_bag, tmp_path):
     assert err_s < 0.05
     assert landmark_ids(out, '/turtlebotEKF/map_smoothed') == landmark_ids(out, '/turtlebotEKF/map')
     # the evaluation reads the smoothed topics (scripts/evaluate --estimate-topic ...)
-    run = evaluation.load_run(out, truth_topic='/odom', estimate_topic='/turtlebotEKF/pose_smoothed',
-                              map_topic='/turtlebotEKF/map_smoothed',
-                              world=bundled.path('config/worlds/cirs_real.yaml'))
+    run = evaluate.load_run(out, truth_topic='/odom', estimate_topic='/turtlebotEKF/pose_smoothed',
+                            map_topic='/turtlebotEKF/map_smoothed',
+                            world=bundled.path('config/worlds/cirs_real.yaml'))
     rep = evaluation.evaluate_run(run)
     ate = rep['trajectories']['estimate']['ate_raw']['rmse']
     assert abs(ate - err_s) < 1e-3, (ate, err_s)

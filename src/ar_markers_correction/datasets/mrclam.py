@@ -199,7 +199,7 @@ def optical_to_range_bearing(x, z):
 
 def interpolate_truth(truth_t, truth_pose, t):
     """Vicon pose at the stamps ``t`` (linear, yaw on the circle); NaN outside the span."""
-    from ar_markers_correction.evaluation.metrics import interpolate_poses
+    from ar_markers_correction.evaluation.association import interpolate_poses
     out, _ = interpolate_poses(truth_t, truth_pose, np.asarray(t, dtype=float),
                                max_gap=float('inf'))
     return out

@@ -1,4 +1,4 @@
-"""Read a recorded run from a rosbag into plain numpy data for :mod:`evaluation`.
+"""Read a recorded run from a rosbag into plain numpy data for :mod:`evaluate`.
 
 The only module of the evaluation tools that imports ``rosbag``. Messages are read with the
 definitions stored in the bag, so the package's messages need not be importable.
@@ -19,7 +19,7 @@ visualization_msgs/MarkerArray
 import numpy as np
 import rosbag
 
-from ar_markers_correction.evaluation.metrics import quaternions_to_yaw
+from ar_markers_correction.evaluation.tum import quaternions_to_yaw
 
 TRAJECTORY_TYPES = ('nav_msgs/Odometry', 'geometry_msgs/PoseWithCovarianceStamped',
                     'geometry_msgs/PoseStamped')
