@@ -10,7 +10,7 @@ The problem is the one the EKF solves, term for term:
 * key poses at the first odometry (the EKF's start, prior = its ``initial_pose`` /
   ``initial_pose_sigma``), at every marker frame, and at least every ``KEY_SPACING`` s;
 * between consecutive keys, the commands integrated with the EKF's motion model and noise
-  (``mrclam.preintegrate``: ``odom_delay``, ``odom_twist_scale``, ``odom_twist_hold: next``,
+  (``mrclam_motion.preintegrate``: ``odom_delay``, ``odom_twist_scale``, ``odom_twist_hold: next``,
   ``integrator_noise: velocity``), a ``BetweenFactorPose2`` whose covariance is the
   increment's, moved into the end pose's tangent frame;
 * every sighting the corrector accepts (same ids, range gate, sensor model, and the EKF's
@@ -46,7 +46,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(HERE), 'src'))
 import gtsam  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ar_markers_correction.datasets import mrclam  # noqa: E402
+from ar_markers_correction.datasets import mrclam, mrclam_motion  # noqa: E402
 from ar_markers_correction.filters.angles import wrap_angle  # noqa: E402
 from ar_markers_correction.core.pipeline_runner import PipelineRunner  # noqa: E402
 
@@ -134,12 +134,12 @@ def solve(conv, cfg, readme=False, readme_motion=None):
     cfg = dict(cfg, ekf=ekf)
     timing = {}
     t0 = time.time()
-    pieces = mrclam.command_pieces(conv, ekf)
+    pieces = mrclam_motion.command_pieces(conv, ekf)
     delay = float(ekf.get('odom_delay', 0.0))
     odom_t = np.unique(conv.odom_t) + delay
     sights = [s for s in sightings_in_base(conv, cfg, readme) if odom_t[0] <= s[0] <= odom_t[-1]]
     keys = key_times(odom_t[0], odom_t[-1], [s[0] for s in sights])
-    inc, cov, samples = mrclam.preintegrate(pieces, keys, ekf, sample_times=odom_t)
+    inc, cov, samples = mrclam_motion.preintegrate(pieces, keys, ekf, sample_times=odom_t)
     key_of = dict((s[0], int(np.searchsorted(keys, s[0], side='right')) - 1) for s in sights)
     timing['preintegrate_s'] = time.time() - t0
 

@@ -1,5 +1,5 @@
 # Camera calibration of the thesis (Intel RealSense D435i colour stream), read by
-# ar_markers_correction.calibration.CalibrationModel.from_yaml and the corrector node.
+# ar_markers_correction.core.calibration_model.CalibrationModel.from_yaml and the corrector node.
 # Frame: camera optical frame (x right, y down, z forward); all lengths in metres.
 #
 # Bias correction, measured (x, z) in -> true value out (thesis Figures 9.20 and 9.21,

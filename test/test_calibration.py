@@ -1,4 +1,5 @@
-"""Unit tests of ar_markers_correction.core.calibration (no ROS)."""
+"""Unit tests of the calibration model (ar_markers_correction.core.calibration_model) and its
+fitters (ar_markers_correction.calibration.fit), no ROS."""
 
 import os
 
@@ -6,15 +7,12 @@ import numpy as np
 import pytest
 import yaml
 
-from ar_markers_correction.core.calibration import (CalibrationModel, MeasurementRow,
-                                                    THESIS_POLY_X, calibration_residuals,
-                                                    fit_calibration, fit_poly2, fit_poly23,
-                                                    measurement_name, mirror_right_to_left,
-                                                    parse_measurement_name, poly2, poly23,
-                                                    poly23_terms, read_calibration_table,
-                                                    read_measurement_dir, read_measurement_file,
-                                                    write_calibration_table,
-                                                    write_measurement_file)
+from ar_markers_correction.calibration.fit import (calibration_residuals, fit_calibration,
+                                                   fit_poly2, fit_poly23, mirror_right_to_left)
+from ar_markers_correction.calibration.measurement_files import (MeasurementRow,
+                                                                 read_calibration_table)
+from ar_markers_correction.core.calibration_model import (CalibrationModel, THESIS_POLY_X, poly2,
+                                                          poly23, poly23_terms)
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 DATA = os.path.join(HERE, 'data')
@@ -146,7 +144,10 @@ def test_fit_poly2_through_origin_is_the_constrained_optimum(fig9_22):
     s = np.asarray(fig9_22['z']['stdev'])
     p = fit_poly2(v, s, through_origin=True)
     assert p[2] == 0.0
-    sse = lambda q: np.sum((poly2(q, v) - s) ** 2)
+
+    def sse(q):
+        return np.sum((poly2(q, v) - s) ** 2)
+
     for d in ([1e-5, 0, 0], [-1e-5, 0, 0], [0, 1e-5, 0], [0, -1e-5, 0]):
         assert sse(p) < sse(p + np.array(d))
     # and never worse than zeroing the free fit's constant
@@ -199,8 +200,11 @@ def test_mirror_reproduces_the_fig9_17_table(table):
     assert len(right) == 16
     mirrored = mirror_right_to_left(right)
     assert mirrored.shape == table.shape
+
+    def key(a):
+        return a[np.lexsort((a[:, 1], a[:, 0]))]
+
     # same rows (the thesis printed the mirrored half with fewer digits)
-    key = lambda a: a[np.lexsort((a[:, 1], a[:, 0]))]
     np.testing.assert_allclose(key(mirrored), key(table), atol=1e-7)
     # fitting the right half with mirror=True == fitting the mirrored table
     m1, s1 = fit_calibration(right, mirror=True)
@@ -269,76 +273,3 @@ def test_unknown_keys_can_be_ignored():
         CalibrationModel.from_yaml(data)
     assert CalibrationModel.from_yaml(data, ignore_unknown=True) == \
         CalibrationModel.thesis_default()
-
-
-# -- measurement files -------------------------------------------------------
-
-@pytest.mark.parametrize('name, expected', [
-    ('1-2_2', (1.2, 2.0)), ('-1-2_2', (-1.2, 2.0)), ('0-5_1', (0.5, 1.0)),
-    ('-0-5_1-25', (-0.5, 1.25)), ('-1_3', (-1.0, 3.0)), ('0_4', (0.0, 4.0)),
-    ('data/2-4_4.csv', (2.4, 4.0)), ('1.2_2.csv', (1.2, 2.0)),
-])
-def test_parse_measurement_name(name, expected):
-    assert parse_measurement_name(name) == expected
-
-
-@pytest.mark.parametrize('name', ['1-2', '1-2_2_3', '1--2_2', '-_2', '1-2-3_2', 'a_2', '1-2_'])
-def test_parse_measurement_name_refuses(name):
-    with pytest.raises(ValueError, match='measurement name'):
-        parse_measurement_name(name)
-
-
-@pytest.mark.parametrize('x, z', [(1.2, 2.0), (-1.2, 2.0), (0.0, 1.0), (-0.5, 1.25),
-                                  (2.4, 4.0), (-0.000001, 3.0)])
-def test_measurement_name_round_trip(x, z):
-    assert parse_measurement_name(measurement_name(x, z)) == (x, z)
-
-
-def test_measurement_name_format():
-    assert measurement_name(1.2, 2) == '1-2_2'
-    assert measurement_name(-1.2, 2) == '-1-2_2'
-    assert measurement_name(-0.0, 0.5) == '0_0-5'
-
-
-def test_measurement_file_round_trip(tmp_path):
-    rng = np.random.default_rng(3)
-    xs = rng.normal(1.259745, 0.002552, 100)
-    zs = rng.normal(2.133567, 0.004443, 100)
-    path = tmp_path / (measurement_name(1.2, 2.0) + '.csv')
-    row = write_measurement_file(str(path), 1.2, 2.0, xs, zs)
-    assert row.x_stdev == pytest.approx(np.std(xs, ddof=1), rel=1e-15)
-    text = path.read_text().splitlines()
-    assert text[0].split() == ['xReal', 'zReal', 'x', 'z']
-    assert text[1] == '\t\tmean\tstdev\tmean\tstdev'
-    assert text[2].split('\t')[:2] == ['1.2', '2']
-    assert read_measurement_file(str(path)) == row
-    assert read_measurement_dir(str(tmp_path)) == [row]
-
-
-def test_read_the_thesis_figure_9_15(tmp_path):
-    path = tmp_path / '1-2_2.csv'
-    path.write_text('xReal\tzReal\tx\t\tz\t\n\t\tmean\tstdev\tmean\tstdev\n'
-                    '1.2\t2\t1.259745\t0.002552\t2.133567\t0.004443\n')
-    assert read_measurement_file(str(path)) == \
-        MeasurementRow(1.2, 2.0, 1.259745, 0.002552, 2.133567, 0.004443)
-
-
-def test_bad_measurement_files(tmp_path):
-    path = tmp_path / '1-2_2.csv'
-    path.write_text('xReal\tzReal\tx\t\tz\t\n1.2\t2\t1.25\t0.002\n')
-    with pytest.raises(ValueError, match='1-2_2.csv:2: expected 6 values'):
-        read_measurement_file(str(path))
-    path.write_text('xReal\tzReal\tx\t\tz\t\n')
-    with pytest.raises(ValueError, match='exactly one measurement row, found 0'):
-        read_measurement_file(str(path))
-    path.write_text('1.3\t2\t1.25\t0.002\t2.1\t0.004\n')
-    with pytest.raises(ValueError, match='name says'):
-        read_measurement_dir(str(tmp_path))
-    with pytest.raises(ValueError, match='at least 2 readings'):
-        write_measurement_file(str(path), 1.2, 2.0, [1.0], [2.0, 2.1])
-
-
-def test_calibration_table_round_trip(tmp_path, table):
-    path = tmp_path / 'table.tsv'
-    write_calibration_table(str(path), table)
-    np.testing.assert_array_equal(read_calibration_table(str(path)), table)

@@ -1,5 +1,6 @@
-"""Tests of the calibration fitter (ar_markers_correction.calibration.fit_report, scripts/fit_calibration)
-on the thesis' data: Figure 9.17 (bias table) and Figure 9.22 (standard deviations)."""
+"""Tests of the calibration fitter (ar_markers_correction.calibration.fit_report,
+ar_markers_correction.tools.fit_calibration, scripts/fit_calibration) on the thesis' data:
+Figure 9.17 (bias table) and Figure 9.22 (standard deviations)."""
 
 import os
 import subprocess
@@ -7,14 +8,16 @@ import subprocess
 import numpy as np
 import pytest
 
-from ar_markers_correction.core.calibration import (CalibrationModel, THESIS_POLY_X_DEV,
-                                                    THESIS_POLY_Z_DEV, measurement_name, poly2,
-                                                    read_calibration_table,
-                                                    write_calibration_table,
-                                                    write_measurement_file)
 from ar_markers_correction.calibration.fit_report import (fit, fit_deviation, format_report,
-                                                          load_measurements, main,
+                                                          load_measurements,
                                                           read_deviation_data)
+from ar_markers_correction.calibration.measurement_files import (measurement_name,
+                                                                 read_calibration_table,
+                                                                 write_calibration_table,
+                                                                 write_measurement_file)
+from ar_markers_correction.core.calibration_model import (CalibrationModel, THESIS_POLY_X_DEV,
+                                                          THESIS_POLY_Z_DEV, poly2)
+from ar_markers_correction.tools.fit_calibration import main
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)

@@ -1,5 +1,5 @@
-"""Unit tests of the measuring script (thesis §13.1): ar_markers_correction.calibration.measurement and
-the bag path of measure_node (skipped when rosbag is not importable)."""
+"""Unit tests of the measuring script (thesis §13.1): ar_markers_correction.calibration.measurement
+and the bag path of measure_node (skipped when rosbag is not importable)."""
 
 import os
 import subprocess
@@ -8,7 +8,8 @@ import sys
 import numpy as np
 import pytest
 
-from ar_markers_correction.core.calibration import read_calibration_table, read_measurement_file
+from ar_markers_correction.calibration.measurement_files import (read_calibration_table,
+                                                                 read_measurement_file)
 from ar_markers_correction.calibration.measurement import (MarkerCollector, append_table_row,
                                                            measurement_target)
 

@@ -1,4 +1,5 @@
-"""MRCLAM conversion (ar_markers_correction.datasets.mrclam) on the first lines of the real files.
+"""MRCLAM conversion (ar_markers_correction.datasets.mrclam, mrclam_sensor, mrclam_motion and
+the bag of ar_markers_correction.tools.mrclam_bag) on the first lines of the real files.
 
 The dataset is read-only and not part of the repository: /work/shared/data/mrclam or
 ../shared/data/mrclam next to the repository. Without it these tests skip, saying so. Only the
@@ -10,7 +11,7 @@ import os
 import numpy as np
 import pytest
 
-from ar_markers_correction.datasets import mrclam
+from ar_markers_correction.datasets import mrclam, mrclam_motion, mrclam_sensor
 from ar_markers_correction.core.pipeline import EkfSlamPipeline
 from ar_markers_correction.core.pipeline_runner import PipelineRunner
 
@@ -127,7 +128,7 @@ def test_dead_reckon_by_hand():
 
 @needs_data
 def test_preintegration_is_the_pipelines_motion_model(robot3):
-    """mrclam.preintegrate (the smoother's odometry factors) = the EKF's own increment."""
+    """mrclam_motion.preintegrate (the smoother's odometry factors) = the EKF's own increment."""
     cfg = mrclam.load_config(CONFIG)
     ekf = dict(cfg['ekf'], initial_pose_sigma=[0.0, 0.0, 0.0])
     c = robot3
@@ -138,7 +139,7 @@ def test_preintegration_is_the_pipelines_motion_model(robot3):
                      tuple(c.dead_reckoning[k]))
     delay = ekf['odom_delay']
     keys = [c.odom_t[0] + delay, c.odom_t[n - 1] + delay]
-    inc, cov, _ = mrclam.preintegrate(mrclam.command_pieces(c, ekf), keys, ekf)
+    inc, cov, _ = mrclam_motion.preintegrate(mrclam_motion.command_pieces(c, ekf), keys, ekf)
     pose, P = pipe.pose()
     x0 = c.dead_reckoning[0]
     cs, sn = math.cos(x0[2]), math.sin(x0[2])
@@ -178,7 +179,7 @@ def test_fit_sensor_model_recovers_known_sigmas():
     conv = mrclam.Conversion(1, 0.0, t, np.zeros(n), np.zeros(n), t,
                              np.column_stack([truth_xy, yaw]),
                              mrclam.Sightings(t, np.full(n, 6), r, b), lm, {}, None)
-    fit = mrclam.fit_sensor_model([conv])
+    fit = mrclam_sensor.fit_sensor_model([conv])
     z = np.array([2.0, 5.0])
     along = np.polyval(fit['polyZ_dev'], z)
     assert along == pytest.approx(0.05 + 0.02 * z, rel=0.08)
@@ -190,14 +191,14 @@ def test_fit_sensor_model_recovers_known_sigmas():
 def test_bag_round_trip(tmp_path, robot3):
     rosbag = pytest.importorskip('rosbag')
     assert rosbag
-    from ar_markers_correction.tools import sim_bag
-    assert mrclam.bag_epoch() == sim_bag.T0
+    from ar_markers_correction.tools import mrclam_bag, sim_bag
+    assert mrclam_bag.bag_epoch() == sim_bag.T0
     path = str(tmp_path / 'r3.bag')
-    counts = mrclam.write_bag(robot3, path)
+    counts = mrclam_bag.write_bag(robot3, path)
     assert counts['/odom'] == len(robot3.odom_t)
     assert counts['/ar_detector/ar_markers'] == len(mrclam.frames(robot3.sightings))
     assert counts['/ground_truth/markers'] == 1
-    evs, truth = mrclam.bag_events(path)
+    evs, truth = mrclam_bag.bag_events(path)
     ref = list(mrclam.events(robot3))
     assert [e[0] for e in evs] == [e[0] for e in ref]
     shift = sim_bag.T0 - robot3.t_start

@@ -1,13 +1,15 @@
-"""fit_calibration: the camera calibration from measurements (thesis §9.6.3.1 and §9.7).
+"""The camera calibration from measurements, with its report (thesis §9.6.3.1 and §9.7).
 
-ROS-free.  The thesis measured a marker at known positions with its measuring script
-(``measure_marker``), mirrored the right half of the field of view to the left, and fitted in
-MATLAB two ``poly23`` correction surfaces (measured (x, z) -> true x, true z) and two
-``poly2`` standard-deviation curves (sigma_x(|x|), sigma_z(|z|)).  This module does the same
-with :mod:`ar_markers_correction.core.calibration` (the polynomials, the least-squares fitters,
-the file readers and :class:`~ar_markers_correction.core.calibration.CalibrationModel`) and adds
-what a lab needs to trust the result: the residuals before and after, next to those of the
-thesis' own coefficients, and a plot.
+ROS-free; the command line is :mod:`ar_markers_correction.tools.fit_calibration`.  The thesis
+measured a marker at known positions with its measuring script (``measure_marker``), mirrored
+the right half of the field of view to the left, and fitted in MATLAB two ``poly23``
+correction surfaces (measured (x, z) -> true x, true z) and two ``poly2`` standard-deviation
+curves (sigma_x(|x|), sigma_z(|z|)).  This module does the same with the least-squares fitters
+of :mod:`ar_markers_correction.calibration.fit`, the file readers of
+:mod:`ar_markers_correction.calibration.measurement_files` and
+:class:`~ar_markers_correction.core.calibration_model.CalibrationModel`, and adds what a lab
+needs to trust the result: the residuals before and after, next to those of the thesis' own
+coefficients, and a plot.
 
 Inputs
 ------
@@ -16,7 +18,7 @@ Inputs
 * or a calibration table (thesis Figure 9.17, ``real_x real_z meas_x meas_z``, e.g.
   ``test/data/fig9_17.tsv``): positions and means only.
 
-``mirror`` adds the left half by negating x (:func:`calibration.mirror_right_to_left`), as
+``mirror`` adds the left half by negating x (:func:`fit.mirror_right_to_left`), as
 the thesis did; the Figure 9.17 table is already mirrored.
 
 The standard-deviation curves come from, in this order: a deviation-data file (the layout of
@@ -35,23 +37,22 @@ Three ways to fit them (:data:`DEVIATION_MODES`):
     all three coefficients as fitted (the model's floor clamps a negative sigma).
 """
 
-import argparse
 import collections
 import math
 import os
-import sys
 
 import numpy as np
 import yaml
 
-from ar_markers_correction.core.calibration import (CalibrationModel, MeasurementRow,
-                                                    fit_calibration, fit_poly2,
-                                                    mirror_right_to_left, poly2, poly23,
-                                                    read_calibration_table, read_measurement_dir)
+from ar_markers_correction.calibration.fit import (fit_calibration, fit_poly2,
+                                                   mirror_right_to_left)
+from ar_markers_correction.calibration.measurement_files import (read_calibration_table,
+                                                                 read_measurement_dir)
+from ar_markers_correction.core.calibration_model import CalibrationModel, poly2, poly23
 
 __all__ = ['DEVIATION_MODES', 'AxisResiduals', 'CalibrationData', 'DeviationData',
            'CalibrationFit', 'load_measurements', 'read_deviation_data', 'deviation_from_rows',
-           'fit_deviation', 'residuals', 'fit', 'format_report', 'plot_fit', 'main']
+           'fit_deviation', 'residuals', 'fit', 'format_report', 'plot_fit']
 
 DEVIATION_MODES = ('forced', 'origin', 'free')
 
@@ -139,7 +140,8 @@ def load_measurements(directory=None, table=None, mirror=False):
         if np.any(a[:, 0] < 0):
             raise ValueError('%s: --mirror adds the left half from the right half, but %d '
                              'row(s) already have x_real < 0 (the Figure 9.17 table is '
-                             'already mirrored): drop --mirror' % (source, int(np.sum(a[:, 0] < 0))))
+                             'already mirrored): drop --mirror'
+                             % (source, int(np.sum(a[:, 0] < 0))))
         a = mirror_right_to_left(a)
     return CalibrationData(a, rows, source, mirror)
 
@@ -181,7 +183,8 @@ def deviation_from_rows(rows, source=''):
 def fit_deviation(v, sigma, mode='forced'):
     """Fit ``sigma ~ poly2(p, v)`` in one of :data:`DEVIATION_MODES` (module docstring)."""
     if mode not in DEVIATION_MODES:
-        raise ValueError('deviation fit %r: expected one of %s' % (mode, ', '.join(DEVIATION_MODES)))
+        raise ValueError('deviation fit %r: expected one of %s'
+                         % (mode, ', '.join(DEVIATION_MODES)))
     return fit_poly2(v, sigma, force_zero_constant=(mode == 'forced'),
                      through_origin=(mode == 'origin'))
 
@@ -299,7 +302,7 @@ def _negative_past(p):
 
 
 def format_report(result):
-    """The text :func:`main` prints: residuals, coefficients, sigma curves."""
+    """The text ``fit_calibration`` prints: residuals, coefficients, sigma curves."""
     d = result.data
     lines = ['fit_calibration: %d rows from %s%s' % (
         len(d), d.source, ' (right half mirrored to the left)' if d.mirrored else '')]
@@ -334,24 +337,10 @@ def format_report(result):
     return '\n'.join(lines)
 
 
-def plot_fit(result, path):
-    """Plot the fitted surfaces and sigma curves with their data to ``path`` (PNG).
-
-    Six panels: the x and z correction surfaces over the measured (x, z) with the
-    calibration points, the residual map (true, raw and corrected positions), the two sigma
-    curves with their samples, and the RMS residuals as bars.  Needs matplotlib (Agg).
-    """
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-    from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers '3d' on old matplotlib)
-
-    t = result.data.table
-    rx, rz, mx, mz = t.T
+def _plot_surfaces(fig, result):
+    """Panels 1 and 2: the x and z correction surfaces with the calibration points."""
+    rx, rz, mx, mz = result.data.table.T
     m = result.model
-    fig = plt.figure(figsize=(16, 9.5))
-    fig.suptitle('Camera calibration: %d rows of %s' % (len(t), result.data.source))
-
     # the correction surfaces, inside the wedge of the measured field of view
     half = math.atan2(float(np.max(np.abs(mx))), float(mz[np.argmax(np.abs(mx))]))
     gx, gz = np.meshgrid(np.linspace(mx.min(), mx.max(), 41),
@@ -368,14 +357,17 @@ def plot_fit(result, path):
         ax.set_title('poly23 correction of %s' % name)
         ax.legend(loc='upper left', fontsize='small')
 
-    ax = fig.add_subplot(2, 3, 3)
-    cx, _, cz = m.correct(mx, np.zeros_like(mx), mz)
+
+def _plot_residual_map(ax, result):
+    """Panel 3: true, raw and corrected positions in the optical frame."""
+    rx, rz, mx, mz = result.data.table.T
+    cx, _, cz = result.model.correct(mx, np.zeros_like(mx), mz)
     ax.plot(rx, rz, 'ko', mfc='none', label='true')
     ax.plot(mx, mz, 'rx', label='measured (RMS %.3f / %.3f m)'
             % (result.raw['x'].rms, result.raw['z'].rms))
     ax.plot(cx, cz, 'b+', label='corrected (RMS %.3f / %.3f m)'
             % (result.fitted['x'].rms, result.fitted['z'].rms))
-    for i in range(len(t)):
+    for i in range(len(rx)):
         ax.plot([rx[i], mx[i]], [rz[i], mz[i]], 'r-', lw=0.5)
     ax.set_xlabel('x (m, right)')
     ax.set_ylabel('z (m, forward)')
@@ -383,28 +375,32 @@ def plot_fit(result, path):
     ax.set_ylim(min(0.0, float(rz.min()) - 0.2), float(max(rz.max(), mz.max())) + 1.0)
     ax.legend(fontsize='small', loc='upper center', ncol=2)
 
-    for k, (axis, p, ref, samples) in enumerate((
-            ('x', m.polyX_dev, result.reference.polyX_dev,
-             result.deviation.x if result.deviation else None),
-            ('z', m.polyZ_dev, result.reference.polyZ_dev,
-             result.deviation.z if result.deviation else None))):
-        ax = fig.add_subplot(2, 3, 4 + k)
-        vmax = max(float(np.max(samples[0])) if samples is not None else 0.0,
-                   float(np.max(np.abs(rx if axis == 'x' else rz))))
-        v = np.linspace(0.0, vmax * 1.1, 200)
-        ax.plot(v, poly2(p, v), 'b-', label='fit %s' % _fmt_coeffs(p))
-        ax.plot(v, poly2(ref, v), 'g--', label='reference %s' % _fmt_coeffs(ref))
-        ax.plot(v, np.maximum(poly2(p, v), m.sigma_floor), 'b:', lw=0.8,
-                label='used (floor %g m)' % m.sigma_floor)
-        if samples is not None:
-            ax.plot(samples[0], samples[1], 'ro', label='samples')
-        ax.set_xlabel('|%s| (m)' % axis)
-        ax.set_ylabel('sigma_%s (m)' % axis)
-        ax.set_title('poly2 standard deviation of %s' % axis)
-        ax.legend(fontsize='small')
-        ax.grid(True, alpha=0.3)
 
-    ax = fig.add_subplot(2, 3, 6)
+def _plot_deviation(ax, result, axis):
+    """Panel 4 (``axis`` 'x') or 5 ('z'): the fitted and reference sigma curves, samples."""
+    m = result.model
+    p = m.polyX_dev if axis == 'x' else m.polyZ_dev
+    ref = result.reference.polyX_dev if axis == 'x' else result.reference.polyZ_dev
+    samples = getattr(result.deviation, axis) if result.deviation else None
+    rx, rz = result.data.table.T[:2]
+    vmax = max(float(np.max(samples[0])) if samples is not None else 0.0,
+               float(np.max(np.abs(rx if axis == 'x' else rz))))
+    v = np.linspace(0.0, vmax * 1.1, 200)
+    ax.plot(v, poly2(p, v), 'b-', label='fit %s' % _fmt_coeffs(p))
+    ax.plot(v, poly2(ref, v), 'g--', label='reference %s' % _fmt_coeffs(ref))
+    ax.plot(v, np.maximum(poly2(p, v), m.sigma_floor), 'b:', lw=0.8,
+            label='used (floor %g m)' % m.sigma_floor)
+    if samples is not None:
+        ax.plot(samples[0], samples[1], 'ro', label='samples')
+    ax.set_xlabel('|%s| (m)' % axis)
+    ax.set_ylabel('sigma_%s (m)' % axis)
+    ax.set_title('poly2 standard deviation of %s' % axis)
+    ax.legend(fontsize='small')
+    ax.grid(True, alpha=0.3)
+
+
+def _plot_rms_bars(ax, result):
+    """Panel 6: the RMS residuals of the raw measurement, the reference and the fit."""
     labels = ['raw', 'reference', 'this fit']
     res = [result.raw, result.reference_residuals, result.fitted]
     pos = np.arange(len(labels))
@@ -415,59 +411,28 @@ def plot_fit(result, path):
     ax.set_ylabel('RMS error (m)')
     ax.set_title('residual RMS on the calibration rows')
     ax.legend()
+
+
+def plot_fit(result, path):
+    """Plot the fitted surfaces and sigma curves with their data to ``path`` (PNG).
+
+    Six panels: the x and z correction surfaces over the measured (x, z) with the
+    calibration points, the residual map (true, raw and corrected positions), the two sigma
+    curves with their samples, and the RMS residuals as bars.  Needs matplotlib (Agg).
+    """
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers '3d' on old matplotlib)
+
+    fig = plt.figure(figsize=(16, 9.5))
+    fig.suptitle('Camera calibration: %d rows of %s'
+                 % (len(result.data.table), result.data.source))
+    _plot_surfaces(fig, result)
+    _plot_residual_map(fig.add_subplot(2, 3, 3), result)
+    _plot_deviation(fig.add_subplot(2, 3, 4), result, 'x')
+    _plot_deviation(fig.add_subplot(2, 3, 5), result, 'z')
+    _plot_rms_bars(fig.add_subplot(2, 3, 6), result)
     fig.tight_layout(rect=(0, 0, 1, 0.96))
     fig.savefig(path, dpi=80)
     plt.close(fig)
-
-
-def build_parser():
-    ap = argparse.ArgumentParser(
-        prog='fit_calibration', description=__doc__.split('\n\n')[0],
-        epilog='Example (the thesis\' data): fit_calibration --table test/data/fig9_17.tsv '
-               '--deviation-data test/data/fig9_22.yaml --out calib.yaml --plot calib.png')
-    src = ap.add_mutually_exclusive_group(required=True)
-    src.add_argument('directory', nargs='?', help='directory of measurement files <x>_<z>.csv '
-                     '(thesis Figure 9.15, written by measure_marker)')
-    src.add_argument('--table', help='calibration table real_x real_z meas_x meas_z '
-                     '(thesis Figure 9.17)')
-    ap.add_argument('--mirror', action='store_true',
-                    help='add the left half of the field of view by negating x (the rows '
-                         'must be the right half, x_real >= 0)')
-    ap.add_argument('--deviation-data', help='standard-deviation samples (the layout of '
-                    'test/data/fig9_22.yaml); default: the stdev columns of the files')
-    ap.add_argument('--deviation-fit', choices=DEVIATION_MODES, default='forced',
-                    help='forced: free fit, constant set to 0 (the thesis); origin: '
-                         'constant fixed at 0; free (default %(default)s)')
-    ap.add_argument('--base', help='calibration YAML whose sigma curves (when not fitted), '
-                    'sigma_y and sigma_floor are kept (default: the thesis model)')
-    ap.add_argument('--reference', help='calibration YAML to compare with (default: the '
-                    'thesis model)')
-    ap.add_argument('--out', help='write the calibration YAML the corrector loads '
-                    '(calibration_file:=...)')
-    ap.add_argument('--plot', help='write a PNG of the surfaces and curves with the data')
-    return ap
-
-
-def main(argv=None):
-    """Entry point of scripts/fit_calibration; returns the exit status."""
-    ap = build_parser()
-    args = ap.parse_args(argv)
-    try:
-        data = load_measurements(args.directory, args.table, args.mirror)
-        deviation = read_deviation_data(args.deviation_data) if args.deviation_data else None
-        base = CalibrationModel.from_yaml(args.base) if args.base else None
-        reference = CalibrationModel.from_yaml(args.reference) if args.reference else None
-        result = fit(data, deviation, args.deviation_fit, base, reference)
-    except (ValueError, IOError, OSError) as e:
-        print('fit_calibration: %s' % e, file=sys.stderr)
-        return 1
-    print(format_report(result))
-    if args.out:
-        result.model.to_yaml(args.out)
-        CalibrationModel.from_yaml(args.out)   # what the corrector will do
-        print('wrote %s (load it with: roslaunch ar_markers_correction corrector.launch '
-              'calibration_file:=%s)' % (args.out, os.path.abspath(args.out)))
-    if args.plot:
-        plot_fit(result, args.plot)
-        print('wrote %s' % args.plot)
-    return 0

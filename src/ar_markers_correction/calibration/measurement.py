@@ -7,7 +7,7 @@ position (``1-2_2.csv`` for x = 1.2 m, z = 2 m).  This module is that script's
 logic without ROS: :class:`MarkerCollector` filters and counts the readings,
 :meth:`MarkerCollector.statistics` summarises them and
 :meth:`MarkerCollector.write` writes the file with
-:func:`ar_markers_correction.core.calibration.write_measurement_file`.
+:func:`ar_markers_correction.calibration.measurement_files.write_measurement_file`.
 ``measure_node`` feeds it from the live topic or from a bag.
 
 Differences from the thesis' script (its listing, §13.1):
@@ -18,7 +18,7 @@ Differences from the thesis' script (its listing, §13.1):
   ``duplicates`` and ignored: one reading per image);
 * a reading with a NaN or infinite coordinate is counted and skipped;
 * the true position comes from the file name as in the thesis, or is given as
-  numbers (then the name is :func:`calibration.measurement_name`); a negative x
+  numbers (then the name is :func:`measurement_files.measurement_name`); a negative x
   is written with a leading minus sign (the thesis only measured x >= 0).
 
 Readings are in the camera optical frame of the detector (x right, y down,
@@ -31,7 +31,9 @@ import os
 
 import numpy as np
 
-from ar_markers_correction.core.calibration import measurement_name, parse_measurement_name, write_measurement_file
+from ar_markers_correction.calibration.measurement_files import (measurement_name,
+                                                                 parse_measurement_name,
+                                                                 write_measurement_file)
 
 __all__ = ['MarkerCollector', 'ReadingStatistics', 'measurement_target',
            'append_table_row', 'DEFAULT_MARKER_ID', 'DEFAULT_COUNT']
@@ -196,7 +198,7 @@ class MarkerCollector(object):
 
         Returns
         -------
-        calibration.MeasurementRow
+        measurement_files.MeasurementRow
         """
         if self.n < 2:
             raise ValueError('marker %d: %d reading(s), nothing to write (need >= 2)'
@@ -259,17 +261,17 @@ def append_table_row(path, row):
     """Append ``real_x real_z meas_x meas_z`` of a measurement to a calibration table.
 
     The table is the layout of thesis Figure 9.17 (``test/data/fig9_17.tsv``,
-    read by :func:`calibration.read_calibration_table`); a new file gets the
+    read by :func:`measurement_files.read_calibration_table`); a new file gets the
     header line first.
 
     Parameters
     ----------
     path : str
-    row : calibration.MeasurementRow
+    row : measurement_files.MeasurementRow
     """
     new = not os.path.exists(path) or os.path.getsize(path) == 0
     with open(path, 'a') as f:
         if new:
             f.write('real_x\treal_z\tmeas_x\tmeas_z\n')
         f.write('\t'.join(repr(float(v)) for v in (row.x_real, row.z_real, row.x_mean,
-                                                    row.z_mean)) + '\n')
+                                                   row.z_mean)) + '\n')
