@@ -177,9 +177,12 @@ class TestCorrectorNode(unittest.TestCase):
         self.assertAlmostEqual(poly23(POLY_Z, x, z), FIG_9_7_CORRECTED[2], delta=1e-12)
         # the quaternion sent to tf and the matrix used here are the same rotation
         qx, qy, qz, qw = MOUNT_Q
-        Rq = np.array([[1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw)],
-                       [2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw)],
-                       [2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy)]])
+        Rq = np.array([[1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw),
+                        2 * (qx * qz + qy * qw)],
+                       [2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz),
+                        2 * (qy * qz - qx * qw)],
+                       [2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw),
+                        1 - 2 * (qx * qx + qy * qy)]])
         np.testing.assert_allclose(Rq, MOUNT_R, atol=1e-15)
         # optical z (forward) is about base x, optical x (right) is base -y
         self.assertGreater(MOUNT_R[0, 2], 0.97)
@@ -194,7 +197,8 @@ class TestCorrectorNode(unittest.TestCase):
         time.sleep(0.5)
         with self.lock:
             before_tf = list(self.outputs)
-            warnings = [l for l in self.logs if l.level == Log.WARN and 'no_transform' in l.msg]
+            warnings = [entry for entry in self.logs
+                        if entry.level == Log.WARN and 'no_transform' in entry.msg]
         self.assertEqual(before_tf, [], 'published while base_link -> camera_aruco was unknown')
         self.assertGreaterEqual(len(warnings), 1, 'no warning about the missing transform')
         self.assertLessEqual(len(warnings), 2, 'the missing-tf warning is not throttled: %d lines'
@@ -284,7 +288,7 @@ class TestCorrectorNode(unittest.TestCase):
                         out.points[0].position.point.z])
         np.testing.assert_allclose(got, expected(FIG_9_7_RAW)[0], rtol=0, atol=1e-9)
         with self.lock:
-            errors = [l.msg for l in self.logs if l.level >= Log.ERROR]
+            errors = [entry.msg for entry in self.logs if entry.level >= Log.ERROR]
         self.assertEqual(errors, [], 'the node logged errors')
 
 

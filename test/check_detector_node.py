@@ -112,7 +112,8 @@ class TestDetectorNode(unittest.TestCase):
         time.sleep(0.5)
 
         # -- bad encoding, wrong size: dropped, said so
-        bad = numpy_to_image(np.zeros((CAM.height, CAM.width * 2), np.uint8), 'mono8', msg_cls=Image)
+        bad = numpy_to_image(np.zeros((CAM.height, CAM.width * 2), np.uint8), 'mono8',
+                             msg_cls=Image)
         bad.encoding, bad.width = '16UC1', CAM.width
         self.img_pub.publish(bad)
         self.wait_error('16UC1')

@@ -81,7 +81,8 @@ def frame_msg(t, seen, frame='base_link'):
     for mid, xy, sig in seen:
         bp = BetterPoints()
         bp.id = int(mid)
-        for field, vec in ((bp.position, (xy[0], xy[1], 0.0)), (bp.deviation, (sig[0], sig[1], 0.01))):
+        for field, vec in ((bp.position, (xy[0], xy[1], 0.0)),
+                           (bp.deviation, (sig[0], sig[1], 0.01))):
             field.header.stamp = rospy.Time.from_sec(t)
             field.header.frame_id = frame
             field.point.x, field.point.y, field.point.z = [float(v) for v in vec]
@@ -99,10 +100,12 @@ class TestEkfNode(unittest.TestCase):
         self.landmark_arrays = []
         self.paths = []
         self.logs = []
-        subs = [rospy.Subscriber(NODE + '/pose', Odometry, self._on_pose, queue_size=10000, tcp_nodelay=True),
+        subs = [rospy.Subscriber(NODE + '/pose', Odometry, self._on_pose, queue_size=10000,
+                                 tcp_nodelay=True),
                 rospy.Subscriber(NODE + '/map', LandmarkArray, self._on_map, queue_size=1000,
                                  tcp_nodelay=True),
-                rospy.Subscriber(NODE + '/landmarks', MarkerArray, self._on_markers, queue_size=1000),
+                rospy.Subscriber(NODE + '/landmarks', MarkerArray, self._on_markers,
+                                 queue_size=1000),
                 rospy.Subscriber(NODE + '/path', Path, self._on_path, queue_size=1000),
                 rospy.Subscriber('/rosout', Log, self._on_log, queue_size=1000)]
         self.subs = subs
@@ -240,14 +243,14 @@ class TestEkfNode(unittest.TestCase):
                 for ps, t in zip(path.poses, key_t)]
         rms_s = float(np.sqrt(np.mean(np.square(errs))))
         worst = 0.0
-        self.assertEqual(sorted(l.id for l in smap.landmarks), ids)
-        for l in smap.landmarks:
-            err = math.hypot(l.position.x - sc.LANDMARKS[l.id][0],
-                             l.position.y - sc.LANDMARKS[l.id][1])
+        self.assertEqual(sorted(lm.id for lm in smap.landmarks), ids)
+        for lm in smap.landmarks:
+            err = math.hypot(lm.position.x - sc.LANDMARKS[lm.id][0],
+                             lm.position.y - sc.LANDMARKS[lm.id][1])
             worst = max(worst, err)
-            self.assertLess(err, LANDMARK_TOL, 'smoothed landmark %d off by %.3f m' % (l.id, err))
+            self.assertLess(err, LANDMARK_TOL, 'smoothed landmark %d off by %.3f m' % (lm.id, err))
             self.assertGreater(float(np.min(np.linalg.eigvalsh(
-                np.array(l.covariance).reshape(2, 2)))), 0.0)
+                np.array(lm.covariance).reshape(2, 2)))), 0.0)
         rospy.loginfo('check_ekf: %s; key poses RMS %.4f m (EKF poses %.4f m), largest smoothed '
                       'landmark error %.3f m', res.message, rms_s, rms_ekf, worst)
         self.assertLess(rms_s, rms_ekf, 'the smoothed trajectory is not better than the EKF')
@@ -321,21 +324,22 @@ class TestEkfNode(unittest.TestCase):
         # -- the map ------------------------------------------------------------------
         lm = self.last_map()
         self.assertEqual(lm.header.frame_id, 'map')
-        ids = sorted(l.id for l in lm.landmarks)
+        ids = sorted(mark.id for mark in lm.landmarks)
         self.assertEqual(ids, sorted(sc.LANDMARKS))
         worst = 0.0
-        for l in lm.landmarks:
-            err = math.hypot(l.position.x - sc.LANDMARKS[l.id][0], l.position.y - sc.LANDMARKS[l.id][1])
+        for mark in lm.landmarks:
+            err = math.hypot(mark.position.x - sc.LANDMARKS[mark.id][0],
+                             mark.position.y - sc.LANDMARKS[mark.id][1])
             worst = max(worst, err)
-            self.assertLess(err, LANDMARK_TOL, 'landmark %d off by %.3f m' % (l.id, err))
-            cov = np.array(l.covariance).reshape(2, 2)
+            self.assertLess(err, LANDMARK_TOL, 'landmark %d off by %.3f m' % (mark.id, err))
+            cov = np.array(mark.covariance).reshape(2, 2)
             self.assertTrue(np.all(np.isfinite(cov)))
             self.assertAlmostEqual(cov[0, 1], cov[1, 0], delta=1e-15)
             self.assertGreater(float(np.min(np.linalg.eigvalsh(cov))), 0.0,
-                               'landmark %d: covariance not positive definite' % l.id)
-            self.assertGreater(l.observations, 0)
+                               'landmark %d: covariance not positive definite' % mark.id)
+            self.assertGreater(mark.observations, 0)
         rospy.loginfo('check_ekf: map %s, largest landmark error %.3f m, observations %s',
-                      ids, worst, dict((l.id, l.observations) for l in lm.landmarks))
+                      ids, worst, dict((mark.id, mark.observations) for mark in lm.landmarks))
         with self.lock:
             ma = self.landmark_arrays[-1]
         self.assertEqual(ma.markers[0].action, Marker.DELETEALL, 'rviz would keep stale markers')
@@ -343,12 +347,12 @@ class TestEkfNode(unittest.TestCase):
         bodies = dict((m.id, m) for m in ma.markers if m.ns == 'landmarks')
         self.assertEqual(sorted(labels), ids)
         self.assertEqual(sorted(bodies), ids)
-        for l in lm.landmarks:
-            self.assertEqual(labels[l.id].type, Marker.TEXT_VIEW_FACING)
-            self.assertEqual(labels[l.id].text, str(l.id))
-            self.assertEqual(bodies[l.id].header.frame_id, 'map')
-            self.assertAlmostEqual(bodies[l.id].pose.position.x, l.position.x, delta=1e-9)
-            self.assertAlmostEqual(bodies[l.id].pose.position.y, l.position.y, delta=1e-9)
+        for mark in lm.landmarks:
+            self.assertEqual(labels[mark.id].type, Marker.TEXT_VIEW_FACING)
+            self.assertEqual(labels[mark.id].text, str(mark.id))
+            self.assertEqual(bodies[mark.id].header.frame_id, 'map')
+            self.assertAlmostEqual(bodies[mark.id].pose.position.x, mark.position.x, delta=1e-9)
+            self.assertAlmostEqual(bodies[mark.id].pose.position.y, mark.position.y, delta=1e-9)
 
         # -- the path -------------------------------------------------------------------
         with self.lock:
@@ -417,9 +421,10 @@ class TestEkfNode(unittest.TestCase):
             bad = [s for s, _ in self.poses[n_poses:] if s in set(nsec(b) for b in bad_t)]
         self.assertEqual(bad, [], 'a pose was published for a dropped odometry message')
         with self.lock:
-            warned = [l.msg for l in self.logs if l.level == Log.WARN]
+            warned = [entry.msg for entry in self.logs if entry.level == Log.WARN]
         for word in ('non-finite', 'older than'):
-            self.assertTrue(any(word in m for m in warned), 'no warning about %r: %s' % (word, warned))
+            self.assertTrue(any(word in m for m in warned),
+                            'no warning about %r: %s' % (word, warned))
 
         # -- a jump back by 10 s: the node resets ----------------------------------------
         with self.lock:
@@ -434,13 +439,15 @@ class TestEkfNode(unittest.TestCase):
         want = np.square(rospy.get_param(NODE + '/initial_pose_sigma')) \
             + rospy.get_param(NODE + '/integrator_P0')
         np.testing.assert_allclose(np.diag(C3), want, rtol=1e-9)
-        wait_until(lambda: any('reset' in l.msg and l.level == Log.WARN for l in self.logs[n_logs:]),
+        wait_until(lambda: any('reset' in entry.msg and entry.level == Log.WARN
+                               for entry in self.logs[n_logs:]),
                    TIMEOUT, 'the node to warn that it resets')
         wait_until(lambda: len(self.paths) > n_paths and len(self.paths[-1].poses) <= 1, TIMEOUT,
                    'the path to restart')
         wait_until(lambda: self.maps and not self.maps[-1].landmarks, TIMEOUT,
                    'the map to be republished empty after the reset')
-        wait_until(lambda: [m.action for m in self.landmark_arrays[-1].markers] == [Marker.DELETEALL],
+        wait_until(lambda: ([m.action for m in self.landmark_arrays[-1].markers]
+                            == [Marker.DELETEALL]),
                    TIMEOUT, 'the landmark markers to be cleared after the reset (last actions: %s)'
                    % [m.action for m in self.landmark_arrays[-1].markers])
         # and it goes on from there: odometry and a frame after the reset
@@ -460,7 +467,7 @@ class TestEkfNode(unittest.TestCase):
         with self.lock:
             for _, msg in self.poses:
                 self.assert_finite_pose(msg, 'at any time')
-            errors = [l.msg for l in self.logs if l.level >= Log.ERROR]
+            errors = [entry.msg for entry in self.logs if entry.level >= Log.ERROR]
         self.assertEqual(errors, [], 'the node logged errors')
 
 

@@ -117,8 +117,10 @@ class TestOdomNoiseNode(unittest.TestCase):
             time.sleep(0.01)
         with self.lock:
             got = set(m.header.stamp.to_sec() for m in self.outputs)
-        missing = [k for k, (t, _, _) in enumerate(inputs) if rospy.Time.from_sec(t).to_sec() not in got]
-        self.assertEqual(missing, [], 'outputs missing for %d of %d inputs: %s' % (len(missing), N, missing[:50]))
+        missing = [k for k, (t, _, _) in enumerate(inputs)
+                   if rospy.Time.from_sec(t).to_sec() not in got]
+        self.assertEqual(missing, [], 'outputs missing for %d of %d inputs: %s'
+                         % (len(missing), N, missing[:50]))
         elapsed = time.time() - t_start
         time.sleep(0.2)
         with self.lock:
@@ -170,7 +172,8 @@ class TestOdomNoiseNode(unittest.TestCase):
                 A = np.array([[1.0, 0.0, -v * s * dt], [0.0, 1.0, v * c * dt], [0.0, 0.0, 1.0]])
                 W = np.array([[c * dt, 0.0], [s * dt, 0.0], [0.0, dt]])
                 P = A.dot(P).dot(A.T) + W.dot(Qn).dot(W.T)
-                pose = np.array([pose[0] + v * c * dt, pose[1] + v * s * dt, wrap(pose[2] + w * dt)])
+                pose = np.array([pose[0] + v * c * dt, pose[1] + v * s * dt,
+                                 wrap(pose[2] + w * dt)])
             p = m.pose.pose
             self.assertEqual(p.position.z, 0.0)
             worst_xy = max(worst_xy, abs(p.position.x - pose[0]), abs(p.position.y - pose[1]))
@@ -178,7 +181,8 @@ class TestOdomNoiseNode(unittest.TestCase):
             C = np.array(m.pose.covariance).reshape(6, 6)
             np.testing.assert_array_equal(C, C.T, 'pose covariance %d not symmetric' % k)
             C3 = C[np.ix_([0, 1, 5], [0, 1, 5])]
-            worst_P = max(worst_P, float(np.max(np.abs(C3 - P))) / max(1e-12, float(np.max(np.abs(P)))))
+            worst_P = max(worst_P,
+                          float(np.max(np.abs(C3 - P))) / max(1e-12, float(np.max(np.abs(P)))))
             traces.append(C[0, 0] + C[1, 1] + C[5, 5])
         rospy.loginfo('check_odom_noise: end pose (%.4f, %.4f, %.4f); largest pose error %.2e m, '
                       '%.2e rad; covariance relative error %.2e; final var x %.4g y %.4g yaw %.4g',

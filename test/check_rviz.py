@@ -435,5 +435,6 @@ class RvizDrawsTheMap(unittest.TestCase):
         self.assertLessEqual(det_stray, 0.05 * mask.sum(), 'detection colour elsewhere: %d px'
                              % det_stray)
 
+
 if __name__ == '__main__':
     rostest.rosrun(PKG, 'check_rviz', RvizDrawsTheMap, sys.argv)

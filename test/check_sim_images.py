@@ -112,7 +112,8 @@ class TestSimImages(unittest.TestCase):
         while time.time() < end and not rospy.is_shutdown():
             with self.lock:
                 ekf_t = self.ekf[0] if self.ekf else 0.0
-                if self.last_truth is not None and self.last_truth >= t_done and ekf_t >= t_done - 0.5:
+                if (self.last_truth is not None and self.last_truth >= t_done
+                        and ekf_t >= t_done - 0.5):
                     break
             time.sleep(0.2)
         wall = time.time() - start
@@ -134,27 +135,30 @@ class TestSimImages(unittest.TestCase):
             _, tn = self.truth_at(noisy[0])
             noisy_err = math.hypot(noisy[1][0] - tn[0], noisy[1][1] - tn[1])
         print('\n[check_sim_images] %.1f s wall for %.0f s simulated; detector: %d frames, %d '
-              'detections, ids %s; corrector: %d markers' % (wall, duration, det_frames, det_count,
-                                                            sorted(det_ids), corrected))
-        print('[check_sim_images] final EKF pose error %.3f m, %.4f rad (EKF %s, truth %s at %.2f s);'
-              ' noisy odometry error %.3f m' % (err_xy, err_yaw, tuple(round(v, 3) for v in ekf_pose),
-                                                tuple(round(v, 3) for v in truth), truth_t - T0,
-                                                noisy_err))
+              'detections, ids %s; corrector: %d markers'
+              % (wall, duration, det_frames, det_count, sorted(det_ids), corrected))
+        print('[check_sim_images] final EKF pose error %.3f m, %.4f rad '
+              '(EKF %s, truth %s at %.2f s); noisy odometry error %.3f m'
+              % (err_xy, err_yaw, tuple(round(v, 3) for v in ekf_pose),
+                 tuple(round(v, 3) for v in truth), truth_t - T0, noisy_err))
         world_ids = set(int(i) for i in world.marker_ids)
         self.assertGreater(det_count, 50, 'the detector found almost nothing')
         self.assertTrue(det_ids <= world_ids, 'detected ids %s not in the world %s'
                         % (sorted(det_ids - world_ids), sorted(world_ids)))
         self.assertGreater(corrected, 50, 'the corrector passed almost nothing on')
         self.assertLess(abs(truth_t - ekf_t), 0.05)
-        self.assertLess(err_xy, tol_xy, 'final EKF position error %.3f m >= %.2f m' % (err_xy, tol_xy))
-        self.assertLess(err_yaw, tol_yaw, 'final EKF yaw error %.3f rad >= %.2f rad' % (err_yaw, tol_yaw))
+        self.assertLess(err_xy, tol_xy,
+                        'final EKF position error %.3f m >= %.2f m' % (err_xy, tol_xy))
+        self.assertLess(err_yaw, tol_yaw,
+                        'final EKF yaw error %.3f rad >= %.2f rad' % (err_yaw, tol_yaw))
         self.assertIsNotNone(lm, 'no /turtlebotEKF/map')
         found = []
-        for l in lm.landmarks:
-            self.assertIn(l.id, world_ids, 'landmark id %d is not a marker of the world' % l.id)
-            m = world.marker(l.id)
-            e = math.hypot(l.position.x - m.x, l.position.y - m.y)
-            found.append((l.id, e))
+        for mark in lm.landmarks:
+            self.assertIn(mark.id, world_ids,
+                          'landmark id %d is not a marker of the world' % mark.id)
+            m = world.marker(mark.id)
+            e = math.hypot(mark.position.x - m.x, mark.position.y - m.y)
+            found.append((mark.id, e))
         print('[check_sim_images] landmarks (id, error m): %s' % ', '.join(
             '%d %.3f' % f for f in sorted(found)))
         self.assertGreaterEqual(len(found), min_landmarks, 'only %d landmarks mapped' % len(found))

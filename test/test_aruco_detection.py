@@ -1,7 +1,7 @@
 """Unit tests of ar_markers_correction.vision.aruco_detection (no roscore), on rendered images.
 
-Markers are rendered with ar_markers_correction.vision.render (the thesis' 0.15 m tags, 900 px marker
-+ 50 px white margin, on a grey background) in front of the robot at pose (0, 0, 0) with the
+Markers are rendered with ar_markers_correction.vision.render (the thesis' 0.15 m tags, 900 px
+marker + 50 px white margin, on a grey background) in front of the robot at pose (0, 0, 0) with the
 worlds' camera mount, and detected again. Accuracy is the error of the detected marker centre
 (tvec, optical frame) against the true one, as a percentage of the true range:
 
@@ -232,7 +232,8 @@ def test_without_camera_matrix_poses_are_nan_and_drawing_works():
     assert np.all(np.isfinite(res.tvecs)) and res.tvecs[0, 2] > 0
     out = ad.draw_detections(img, res, det.K, det.D, det.marker_size)
     assert out.shape == (400, 400, 3) and not np.array_equal(out[..., 0], out[..., 2])
-    empty = ad.draw_detections(np.full((50, 80, 3), 128, np.uint8), det.detect(np.full((50, 80), 128, np.uint8)))
+    empty = ad.draw_detections(np.full((50, 80, 3), 128, np.uint8),
+                               det.detect(np.full((50, 80), 128, np.uint8)))
     assert empty.shape == (50, 80, 3)
     with pytest.raises(ValueError):
         det.detect(np.zeros((10, 10), np.float32))

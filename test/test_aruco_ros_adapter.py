@@ -38,7 +38,8 @@ class FakeMarker(object):
     def __init__(self):
         self.header = NS(stamp=None, frame_id='')
         self.ns, self.id, self.type, self.action = '', 0, 0, 0
-        self.pose = NS(position=vec(x=0.0, y=0.0, z=0.0), orientation=vec(x=0.0, y=0.0, z=0.0, w=0.0))
+        self.pose = NS(position=vec(x=0.0, y=0.0, z=0.0),
+                       orientation=vec(x=0.0, y=0.0, z=0.0, w=0.0))
         self.scale = vec(x=0.0, y=0.0, z=0.0)
         self.color = vec(r=0.0, g=0.0, b=0.0, a=0.0)
 
@@ -78,7 +79,8 @@ def test_duck_typed_conversion():
     out = markers_from_aruco_ros(arr, frame_id='camera_aruco', classes=(FakeMarker, FakeArray))
     assert {m.header.frame_id for m in out.markers} == {'camera_aruco'}
     # empty input, empty output
-    assert markers_from_aruco_ros(NS(header=None, markers=[]), classes=(FakeMarker, FakeArray)).markers == []
+    empty = markers_from_aruco_ros(NS(header=None, markers=[]), classes=(FakeMarker, FakeArray))
+    assert empty.markers == []
 
 
 def _ros_msg_dirs():

@@ -15,6 +15,7 @@ from ar_markers_correction.core.transforms import quaternion_to_matrix
 def rotation_from_quaternion(x, y, z, w):
     return quaternion_to_matrix((x, y, z, w))
 
+
 RAW = (0.07983572036027908, -0.019748251885175705, 3.1474907398223877)
 CORRECTED = (0.08223086916809581, -0.019748251885175705, 2.9944629432260492)
 

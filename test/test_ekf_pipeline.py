@@ -139,7 +139,7 @@ def test_bad_and_out_of_order_input_is_dropped_and_counted():
     assert pipe.on_markers(1.01, []).status is Status.STALE
     assert pipe.on_markers(0.5, []).status is Status.STALE
     assert pipe.counters() == dict(pipe.counters(), odom_stale=1, odom_non_finite=2,
-                                 markers_stale=2, markers_non_finite=1)
+                                   markers_stale=2, markers_non_finite=1)
     assert np.all(np.isfinite(pipe.slam.get_x())) and np.all(np.isfinite(pipe.slam.get_P()))
     for k in range(3):   # newer than the odometry: they wait for it
         assert pipe.on_markers(1.025 + 0.001 * k, [(16, [1.0, 0.0], R)]).status is Status.QUEUED

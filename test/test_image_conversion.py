@@ -39,7 +39,8 @@ def test_padded_rows_and_list_data():
     padded[:, :4] = img
     msg = NS(height=3, width=4, step=6, encoding='mono8', data=list(padded.ravel()))
     np.testing.assert_array_equal(image_to_numpy(msg), img)
-    assert image_to_numpy(NS(height=3, width=4, step=4, encoding='8UC1', data=img.tobytes())).shape == (3, 4)
+    tight = NS(height=3, width=4, step=4, encoding='8UC1', data=img.tobytes())
+    assert image_to_numpy(tight).shape == (3, 4)
 
 
 @pytest.mark.parametrize('msg, what', [

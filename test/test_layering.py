@@ -132,8 +132,8 @@ def test_every_script_is_a_shim():
     long = []
     for f in sorted(os.listdir(scripts)):
         path = os.path.join(scripts, f)
-        code = [l for l in open(path).read().splitlines()
-                if l.strip() and not l.lstrip().startswith('#')]
+        code = [line for line in open(path).read().splitlines()
+                if line.strip() and not line.lstrip().startswith('#')]
         tree = ast.parse('\n'.join(code))
         body = [n for n in tree.body if not (isinstance(n, ast.Expr) and isinstance(
             getattr(n, 'value', None), (ast.Str, ast.Constant)))]

@@ -10,7 +10,6 @@ landmark. The noisy odometry must be identical (same seed, no message lost).
 
 Skipped when ROS (rosbag, roslaunch, the built package) is not available.
 """
-import os
 import shutil
 import subprocess
 
@@ -24,7 +23,7 @@ if shutil.which('roslaunch') is None or subprocess.call(
         stderr=subprocess.DEVNULL) != 0:
     pytest.skip('the catkin workspace is not sourced', allow_module_level=True)
 
-from ar_markers_correction.datasets import bundled
+from ar_markers_correction.datasets import bundled  # noqa: E402
 from ar_markers_correction.sim import simulator  # noqa: E402
 from ar_markers_correction.sim.world import load_world  # noqa: E402
 from ar_markers_correction.tools.offline import run_bag  # noqa: E402
@@ -45,7 +44,7 @@ def last_map(bag):
     out = {}
     with rosbag.Bag(bag) as b:
         for _, m, _ in b.read_messages(['/turtlebotEKF/map']):
-            out = dict((l.id, np.array([l.position.x, l.position.y])) for l in m.landmarks)
+            out = dict((lm.id, np.array([lm.position.x, lm.position.y])) for lm in m.landmarks)
     return out
 
 
@@ -129,5 +128,5 @@ def test_the_node_saves_its_map_and_starts_from_it(tmp_path):
     # the first map message of the second run already has every saved landmark
     with rosbag.Bag(second) as b:
         for _, m, _ in b.read_messages(['/turtlebotEKF/map']):
-            assert sorted(l.id for l in m.landmarks) == sorted(saved)
+            assert sorted(lm.id for lm in m.landmarks) == sorted(saved)
             break

@@ -55,7 +55,8 @@ def test_a_restart_on_the_saved_map_relocalises_and_adds_nothing(tmp_path):
     assert second.counters()['landmarks_added'] == 0
     assert second.counters()['updates'] > 100
     err = np.linalg.norm(est[-1, :2] - truth2[-1, :2])
-    dyaw = abs(math.atan2(math.sin(est[-1, 2] - truth2[-1, 2]), math.cos(est[-1, 2] - truth2[-1, 2])))
+    dyaw = abs(math.atan2(math.sin(est[-1, 2] - truth2[-1, 2]),
+                          math.cos(est[-1, 2] - truth2[-1, 2])))
     assert err < 0.08 and dyaw < 0.05, (err, dyaw)
     # the map did not move away from where it was
     for mid, (m, _) in second.landmarks().items():

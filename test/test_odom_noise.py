@@ -137,7 +137,10 @@ def test_jacobians_match_finite_differences():
     v, w, dt = 0.4, -0.7, 0.08
     A, W = motion_jacobians(pose, v, w, dt)
     h = 1e-6
-    f = lambda p, a, b: motion_model(p, a, b, dt)
+
+    def f(p, a, b):
+        return motion_model(p, a, b, dt)
+
     A_num = np.column_stack([(f(pose + h * e, v, w) - f(pose - h * e, v, w)) / (2 * h)
                              for e in np.eye(3)])
     W_num = np.column_stack([(f(pose, v + h, w) - f(pose, v - h, w)) / (2 * h),

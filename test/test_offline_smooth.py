@@ -14,10 +14,11 @@ import pytest
 rosbag = pytest.importorskip('rosbag')
 pytest.importorskip('ar_markers_correction.msg')
 
-from ar_markers_correction.datasets import bundled
-from ar_markers_correction.evaluation import evaluation
+from ar_markers_correction.datasets import bundled  # noqa: E402
+from ar_markers_correction.evaluation import evaluation  # noqa: E402
 from ar_markers_correction.tools import evaluate  # noqa: E402
 from ar_markers_correction.sim import simulator  # noqa: E402
+from ar_markers_correction.sim.world import load_world  # noqa: E402
 from ar_markers_correction.tools.offline import run_bag  # noqa: E402
 from ar_markers_correction.tools.sim_bag import mount_args, write_bag  # noqa: E402
 
@@ -37,13 +38,13 @@ def landmark_ids(bag, topic):
     ids = None
     with rosbag.Bag(bag) as b:
         for _, m, _ in b.read_messages([topic]):
-            ids = sorted(l.id for l in m.landmarks)
+            ids = sorted(lm.id for lm in m.landmarks)
     return ids
 
 
 @pytest.fixture(scope='module')
 def sim_bag(tmp_path_factory):
-    world = simulator.load_world(bundled.path('config/worlds/cirs_real.yaml'))
+    world = load_world(bundled.path('config/worlds/cirs_real.yaml'))
     sim = simulator.simulate(world, seed=5, duration=40.0)
     path = str(tmp_path_factory.mktemp('smooth') / 'in.bag')
     write_bag(sim, path)

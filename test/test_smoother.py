@@ -178,9 +178,9 @@ def test_block_tridiagonal_solve_and_inverse_diagonal_match_dense(K, b, seed):
 def random_problem(rng, K=8, M=3, sigma_s=0.05, noise=0.3):
     """A hand-built Problem with its ground truth.
 
-    The yaw starts near pi (its prior given as 2.9 - 2 pi) and crosses ±pi; landmark 0 has an informative
-    prior, the others the vague one. Measurements are drawn at ``noise`` times their σ so that
-    every whitened residual stays inside the Huber threshold (weights 1).
+    The yaw starts near pi (its prior given as 2.9 - 2 pi) and crosses ±pi; landmark 0 has an
+    informative prior, the others the vague one. Measurements are drawn at ``noise`` times their σ
+    so that every whitened residual stays inside the Huber threshold (weights 1).
     """
     truth = np.zeros((K, 3))
     truth[0] = [rng.uniform(-1, 1), rng.uniform(-1, 1), 2.9]
@@ -570,8 +570,8 @@ def test_build_problem_on_a_toy_history():
     for t, s, p in zip(f_t, frames, filt):
         h.add_frame(t, s, p)
     h.add_frame(stamps[-1] + 1.0, [(7, [1.0, 0.0], np.eye(2))], pose0)   # after the end
-    ekf_map = {9: (np.array([3.0, 3.0]), np.eye(2) * 0.01), 7: (np.array([2.5, 0.5]),
-                                                                 np.eye(2) * 0.01)}
+    ekf_map = {9: (np.array([3.0, 3.0]), np.eye(2) * 0.01),
+               7: (np.array([2.5, 0.5]), np.eye(2) * 0.01)}
     pb = build_problem(h, ToyIntegrator, toy_integrate, ekf_map, key_spacing=0.5)
     keys = key_times(stamps[0], stamps[-1], f_t, 0.5, stamps[1:])
     np.testing.assert_array_equal(pb.key_t, keys)

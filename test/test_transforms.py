@@ -43,6 +43,7 @@ def test_compose_inverse_identities():
         assert np.allclose(se2_compose(se2_inverse(a), ab), b, atol=1e-12)
         assert np.allclose(se2_compose(a, se2_inverse(a)), 0, atol=1e-12)
         # against homogeneous matrices
+
         def H(p):
             c, s = math.cos(p[2]), math.sin(p[2])
             return np.array([[c, -s, p[0]], [s, c, p[1]], [0, 0, 1.0]])

@@ -30,7 +30,8 @@ OPTIONS = OptionTable('motion model', [
     option('integrator_Q_scale', 1.0, "multiplies the integrator's Q", group='integrator'),
     option('max_dt', 0.1, 's, cap of one odometry step (SPEC)', group='integrator'),
     option('odom_twist_hold', 'previous',
-           'a twist holds over the interval ending at its stamp (previous) or until the next (next)',
+           'a twist holds over the interval ending at its stamp (previous) or until the next '
+           '(next)',
            choices=('previous', 'next'), group='motion model'),
     option('odom_delay', 0.0, 's, a twist stamped t acts at t + odom_delay (commands)',
            group='motion model'),

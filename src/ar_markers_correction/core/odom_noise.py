@@ -67,8 +67,8 @@ DEFAULT_MAX_DT = 0.1
 
 #: The injector's options (the ``odomNoise`` node reads each as a ROS parameter).
 OPTIONS = OptionTable('noise injector', [
-    option('sigma_v', DEFAULT_SIGMA_V, 'm/s, std dev of the noise added to the forward speed (SPEC)',
-           group='noise injector'),
+    option('sigma_v', DEFAULT_SIGMA_V,
+           'm/s, std dev of the noise added to the forward speed (SPEC)', group='noise injector'),
     option('sigma_w', DEFAULT_SIGMA_W, 'rad/s, std dev of the noise added to the yaw rate (SPEC)',
            group='noise injector'),
     option('seed', -1, 'random seed; -1 = a fresh one at every start (logged)',

@@ -15,7 +15,8 @@ import math
 import numpy as np
 
 from ar_markers_correction.core.calibration_model import CalibrationModel
-from ar_markers_correction.core.corrector import DEFAULT_ACCEPTED_IDS, MarkerCorrector, transform_marker
+from ar_markers_correction.core.corrector import (DEFAULT_ACCEPTED_IDS, MarkerCorrector,
+                                                  transform_marker)
 from ar_markers_correction.core.pipeline import EkfSlamPipeline
 from ar_markers_correction.core import odom_noise
 from ar_markers_correction.core.odom_noise import NoisyOdometry

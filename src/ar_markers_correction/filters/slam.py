@@ -170,7 +170,7 @@ class TurtlebotEkfSlam(ExtendedKalmanFilter):
         self.first_estimate_jacobians = False
         self._robot_prior = self.x[:ROBOT_DIM].copy()     # the last predicted robot pose
         self._first = dict((ROBOT_DIM + LANDMARK_DIM * s, self.x[ROBOT_DIM + LANDMARK_DIM * s:
-                                                              ROBOT_DIM + LANDMARK_DIM * (s + 1)]
+                                                                 ROBOT_DIM + LANDMARK_DIM * (s + 1)]
                             .copy()) for s in range((n - ROBOT_DIM) // LANDMARK_DIM))
 
     # ------------------------------------------------------------------ access

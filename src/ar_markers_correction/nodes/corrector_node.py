@@ -54,8 +54,8 @@ from ar_markers_correction.nodes.ros_util import Diagnostics, DropCounter, get_p
 from ar_markers_correction.core.transforms import quaternion_to_matrix
 
 OPTIONS = OptionTable('corrector', [
-    option('accepted_ids', list(DEFAULT_ACCEPTED_IDS), "ArUco ids kept (the thesis' markersAcceptats)",
-           group='corrector'),
+    option('accepted_ids', list(DEFAULT_ACCEPTED_IDS),
+           "ArUco ids kept (the thesis' markersAcceptats)", group='corrector'),
     option('max_range', 4.5, 'm, largest accepted corrected z', group='corrector'),
     option('camera_frame', 'camera_aruco', "frame of the detections (the thesis' name)",
            group='corrector'),

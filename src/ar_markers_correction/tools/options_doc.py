@@ -10,7 +10,6 @@ its default, that the file has no unknown key, and that ``docs/parameters.md`` i
 :func:`markdown` writes.
 """
 import argparse
-import os
 import sys
 
 from ar_markers_correction.paths import share_path
