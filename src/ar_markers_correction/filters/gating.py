@@ -155,6 +155,12 @@ def chi2_threshold(probability, dof):
             'chi2_threshold: dof must be a positive number, got %r' % (dof,))
     if k == 2.0:
         return -2.0 * math.log1p(-p)
+    return _chi2_quantile(p, k)
+
+
+def _chi2_quantile(p, k):
+    """Root of ``chi2_cdf(q, k) = p``: Newton on the density, safeguarded by bisection
+    inside a bracket found by doubling."""
     lo, hi = 0.0, max(k, 1.0)
     while chi2_cdf(hi, k) < p:
         lo, hi = hi, 2.0 * hi
