@@ -21,6 +21,7 @@ import pytest
 
 from ar_markers_correction.datasets import bundled
 from ar_markers_correction.sim import simulator
+from ar_markers_correction.sim.world import load_world
 from ar_markers_correction.filters.angles import wrap_angle
 from ar_markers_correction.evaluation.consistency import nees_band
 from ar_markers_correction.core.pipeline_runner import run_simulation
@@ -30,7 +31,7 @@ N_RUNS = 5
 
 
 def world(name):
-    return simulator.load_world(os.path.join(ROOT, 'config', 'worlds', name + '.yaml'))
+    return load_world(os.path.join(ROOT, 'config', 'worlds', name + '.yaml'))
 
 
 RUNS = dict((r['name'], r) for r in bundled.RUNS)

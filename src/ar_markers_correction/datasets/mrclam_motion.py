@@ -5,11 +5,11 @@ ROS-free.  :func:`command_pieces` turns a
 integrates; :func:`preintegrate` gives the pose increments and covariances between two
 instants (the odometry factors of ``bench/mrclam_smoother.py``).
 """
-import math
-
 import numpy as np
 
+from ar_markers_correction.core.motion_model import MotionModel
 from ar_markers_correction.core.pipeline import merge_params
+from ar_markers_correction.filters import TurtlebotVelocityEkf, VelocityIntegrator
 
 
 def command_pieces(conv, ekf_params):
@@ -36,11 +36,11 @@ def command_pieces(conv, ekf_params):
 def preintegrate(pieces, key_times, ekf_params, sample_times=None):
     """Pose increments and covariances between consecutive ``key_times``.
 
-    The equations of :class:`filters.VelocityIntegrator` with ``ekf_pipeline``'s
-    ``integrator_noise: velocity`` (``twist_sigma_*``, ``twist_noise_averaging``,
-    ``integrator_Q_scale``): per piece of ``dt``, ``P ← A P Aᵀ + B diag(σ²) Bᵀ τ/dt``,
-    ``x ← x + B u`` (the heading of the increment at the piece's start), the lateral
-    velocity 0 with its σ.
+    The pipeline's own integration (:class:`core.motion_model.MotionModel` with
+    ``integrator_noise: velocity`` and :class:`filters.VelocityIntegrator`): per piece of
+    ``dt``, ``P ← A P Aᵀ + B diag(σ²) Bᵀ τ/dt``, ``x ← x + B u``, the lateral velocity 0
+    with its σ; of a piece longer than ``max_dt`` only its first ``max_dt`` moves the robot,
+    as in the EKF. Each interval starts at ``x = 0``, ``P = 0``.
 
     Parameters
     ----------
@@ -64,57 +64,63 @@ def preintegrate(pieces, key_times, ekf_params, sample_times=None):
     if p['integrator_noise'] != 'velocity':
         raise ValueError("preintegrate: needs integrator_noise: velocity, got %r"
                          % (p['integrator_noise'],))
-    lin = np.asarray(p['twist_sigma_linear'], dtype=float)
-    const = np.asarray(p['twist_sigma_constant'], dtype=float)
-    tau = float(p['twist_noise_averaging']) * float(p['integrator_Q_scale'])
-    max_dt = float(p['max_dt'])
-    a_all, b_all, v_all, w_all = [np.asarray(x, dtype=float) for x in pieces]
+    motion = MotionModel(p, TurtlebotVelocityEkf, VelocityIntegrator)
     keys = np.asarray(key_times, dtype=float)
-    samples_t = np.asarray(sample_times if sample_times is not None else [], dtype=float)
+    walk = _PieceWalk(pieces, sample_times, keys[0] if keys.size else 0.0, motion)
     n = keys.size
     inc = np.zeros((max(n - 1, 0), 3))
     cov = np.zeros((max(n - 1, 0), 3, 3))
-    samples = []
-    si = int(np.searchsorted(samples_t, keys[0], side='left')) if n else 0
-    pi = max(0, int(np.searchsorted(b_all, keys[0], side='right')) - 1) if n else 0
     for k in range(n - 1):
-        t_lo, t_hi = keys[k], keys[k + 1]
-        x = np.zeros(3)
-        P = np.zeros((3, 3))
+        inc[k], P = walk.interval(k, keys[k], keys[k + 1])
+        cov[k] = 0.5 * (P + P.T)
+    return inc, cov, walk.samples
+
+
+class _PieceWalk(object):
+    """The command pieces and the sample stamps, walked interval by interval."""
+
+    def __init__(self, pieces, sample_times, t0, motion):
+        self.a, self.b, self.v, self.w = [np.asarray(x, dtype=float) for x in pieces]
+        self.samples_t = np.asarray(sample_times if sample_times is not None else [],
+                                    dtype=float)
+        self.motion = motion
+        self.samples = []
+        self.si = int(np.searchsorted(self.samples_t, t0, side='left'))
+        self.pi = max(0, int(np.searchsorted(self.b, t0, side='right')) - 1)
+
+    def _record(self, k, t_lo, t_hi, cur, x):
+        """The dense samples up to ``cur`` (inside ``[t_lo, t_hi]``)."""
+        st = self.samples_t
+        while self.si < st.size and st[self.si] <= cur and st[self.si] <= t_hi:
+            if st[self.si] >= t_lo:
+                self.samples.append((float(st[self.si]), k, x.copy()))
+            self.si += 1
+
+    def interval(self, k, t_lo, t_hi):
+        """The increment (3,) and its covariance (3, 3) over ``[t_lo, t_hi]``."""
+        integ = self.motion.new_integrator()
+        integ.P = np.zeros((3, 3))
         cur = t_lo
         while True:
-            # record dense samples up to the current time
-            while si < samples_t.size and samples_t[si] <= cur and samples_t[si] <= t_hi:
-                if samples_t[si] >= t_lo:
-                    samples.append((float(samples_t[si]), k, x.copy()))
-                si += 1
+            self._record(k, t_lo, t_hi, cur, np.array(integ.get_x(), dtype=float))
             if cur >= t_hi:
                 break
-            while pi < a_all.size and b_all[pi] <= cur:
-                pi += 1
-            if pi >= a_all.size or a_all[pi] > cur:
-                # no command covers [cur, ...): nothing moves until the next piece or key
-                nxt = a_all[pi] if pi < a_all.size else t_hi
-                cur = min(max(nxt, cur), t_hi)
-                if pi >= a_all.size:
-                    cur = t_hi
+            while self.pi < self.a.size and self.b[self.pi] <= cur:
+                self.pi += 1
+            if self.pi >= self.a.size:
+                cur = t_hi                  # no command left: nothing moves
                 continue
-            end = min(b_all[pi], t_hi)
-            if si < samples_t.size and cur < samples_t[si] < end:
-                end = samples_t[si]
-            # the EKF integrates at most max_dt of one piece: count what lies inside it
-            used = max(0.0, min(end, a_all[pi] + max_dt) - max(cur, a_all[pi]))
-            if used > 0.0:
-                vx, w = v_all[pi], w_all[pi]
-                c, s = math.cos(x[2]), math.sin(x[2])
-                A = np.array([[1.0, 0.0, -used * s * vx], [0.0, 1.0, used * c * vx],
-                              [0.0, 0.0, 1.0]])
-                B = np.array([[c * used, -s * used, 0.0], [s * used, c * used, 0.0],
-                              [0.0, 0.0, used]])
-                sig = lin * np.abs([vx, vx, w]) + const
-                P = A.dot(P).dot(A.T) + B.dot(np.diag(sig ** 2 * tau / used)).dot(B.T)
-                x = x + B.dot([vx, 0.0, w])
+            a = self.a[self.pi]
+            if a > cur:                     # a gap in the commands: nothing moves until a
+                cur = min(a, t_hi)
+                continue
+            end = min(self.b[self.pi], t_hi)
+            if self.si < self.samples_t.size and cur < self.samples_t[self.si] < end:
+                end = self.samples_t[self.si]
+            # the EKF integrates at most max_dt of one piece: what lies inside it
+            start, stop = cur, min(end, a + self.motion.max_dt)
+            if stop > start:
+                self.motion.integrate_piece(integ, start, stop,
+                                            np.array([self.v[self.pi], 0.0, self.w[self.pi]]))
             cur = end
-        inc[k] = x
-        cov[k] = 0.5 * (P + P.T)
-    return inc, cov, samples
+        return np.array(integ.get_x(), dtype=float), np.array(integ.get_P(), dtype=float)
