@@ -3,12 +3,15 @@
 One builder per message the package publishes from the core's plain values, so that a live
 node and ``run_offline`` write the same fields: the EKF's pose (nav_msgs/Odometry with the
 planar covariance), the noisy odometry, the landmark map (LandmarkArray), its rviz markers
-(cylinder, id label, 95 % ellipse), paths, and the corrected markers (PointArray), and the
-parser of a PointArray into the pipeline's input.
+(cylinder, id label, 95 % ellipse), paths, the corrected markers (PointArray) and the
+parser of a PointArray into the pipeline's input; and the simulator's and the bag writers'
+truth odometry, tf, detections and true marker map.
 """
 import numpy as np
-from geometry_msgs.msg import Point, PoseStamped
+import rospy
+from geometry_msgs.msg import Point, PoseStamped, TransformStamped
 from nav_msgs.msg import Odometry, Path
+from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ar_markers_correction.msg import BetterPoints, Landmark, LandmarkArray, PointArray
@@ -178,3 +181,88 @@ def markers_from_points(msg, base_frame):
         markers.append((p.id, [p.position.point.x, p.position.point.y],
                         np.diag([sx * sx, sy * sy])))
     return markers, wrong
+
+
+# -- simulated and converted runs (sim_node, sim_bag, mrclam_bag) ---------------------
+#: Epoch (s) of simulated and converted bags: a stamp t of a run is ``SIM_T0 + t`` (a stamp of 0
+#: means "latest" to tf).
+SIM_T0 = 1.6e9
+TRUTH_SIGMA = 1e-4  # m / rad: nominal covariance of the ground truth in /odom
+
+
+def sim_stamp(t):
+    """rospy.Time of the run time ``t`` (s)."""
+    return rospy.Time.from_sec(SIM_T0 + float(t))
+
+
+def truth_odometry_msg(t, pose, twist):
+    """nav_msgs/Odometry ``odom`` → ``base_link`` of a true pose ``(x, y, yaw)`` and twist
+    ``(v, w)`` at run time ``t``, with the nominal covariance :data:`TRUTH_SIGMA`²."""
+    m = Odometry()
+    m.header.stamp = sim_stamp(t)
+    m.header.frame_id = 'odom'
+    m.child_frame_id = 'base_link'
+    m.pose.pose.position.x, m.pose.pose.position.y = float(pose[0]), float(pose[1])
+    q = yaw_to_quaternion(float(pose[2]))
+    o = m.pose.pose.orientation
+    o.x, o.y, o.z, o.w = q
+    cov = [0.0] * 36
+    for i in (0, 7, 14, 21, 28, 35):
+        cov[i] = TRUTH_SIGMA ** 2
+    m.pose.covariance = cov
+    m.twist.twist.linear.x = float(twist[0])
+    m.twist.twist.angular.z = float(twist[1])
+    m.twist.covariance = cov
+    return m
+
+
+def odom_tf_msg(odom):
+    """tf2_msgs/TFMessage of an Odometry's ``frame_id`` → ``child_frame_id``."""
+    tf = TransformStamped()
+    tf.header = odom.header
+    tf.child_frame_id = odom.child_frame_id
+    p = odom.pose.pose
+    tf.transform.translation.x, tf.transform.translation.y = p.position.x, p.position.y
+    tf.transform.rotation = p.orientation
+    return TFMessage([tf])
+
+
+def detections_msg(t, detections, frame_id):
+    """The detector's MarkerArray of ``(id, x, y, z)`` detections in ``frame_id`` at run time
+    ``t`` (what ``/ar_detector/ar_markers`` carries)."""
+    arr = MarkerArray()
+    for mid, x, y, z in detections:
+        m = Marker()
+        m.header.stamp = sim_stamp(t)
+        m.header.frame_id = frame_id
+        m.ns = 'aruco'
+        m.id = int(mid)
+        m.type = Marker.CUBE
+        m.pose.position.x, m.pose.position.y, m.pose.position.z = x, y, z
+        m.pose.orientation.w = 1.0
+        m.scale.x = m.scale.y = 0.15
+        m.scale.z = 0.01
+        m.color.g = m.color.a = 1.0
+        arr.markers.append(m)
+    return arr
+
+
+def truth_markers_msg(t, ids, xyz, frame_id='map'):
+    """The true marker map as a MarkerArray (cubes + id labels)."""
+    arr = MarkerArray()
+    for mid, p in zip(ids, xyz):
+        for ns, kind in (('truth', Marker.CUBE), ('truth_labels', Marker.TEXT_VIEW_FACING)):
+            m = Marker()
+            m.header.stamp = sim_stamp(t)
+            m.header.frame_id = frame_id
+            m.ns, m.id, m.type = ns, int(mid), kind
+            m.pose.position.x, m.pose.position.y = float(p[0]), float(p[1])
+            m.pose.position.z = float(p[2]) if kind == Marker.CUBE else float(p[2]) + 0.3
+            m.pose.orientation.w = 1.0
+            m.scale.x = m.scale.y = m.scale.z = 0.1
+            m.color.g = m.color.b = 0.8
+            m.color.a = 1.0
+            if kind == Marker.TEXT_VIEW_FACING:
+                m.text = 'true %d' % int(mid)
+            arr.markers.append(m)
+    return arr

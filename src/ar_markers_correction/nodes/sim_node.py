@@ -19,7 +19,7 @@ message builders it reuses):
 
 * ``/ground_truth/markers`` (latched): the world's marker map;
 * ``/clock`` when ``/use_sim_time`` is true (``~publish_clock``): simulated time, stamps
-  ``sim_bag.T0 + t``; otherwise stamps are the wall time at the start plus ``t``.
+  ``messages.SIM_T0 + t``; otherwise stamps are the wall time at the start plus ``t``.
 
 When the run is over the robot stays parked (``~end_action`` ``hold``: odometry with zero
 twist, the camera still running) or the node exits (``shutdown``).
@@ -78,8 +78,8 @@ from ar_markers_correction.sim.world import WorldError, load_world
 from ar_markers_correction.nodes.image_conversion import numpy_to_image
 from ar_markers_correction.vision.render import MarkerRenderer
 from ar_markers_correction.nodes.ros_util import get_params
-from ar_markers_correction.tools.sim_bag import (T0, _detections_msg, _odom_msg, _tf_msg,
-                                                 truth_markers_msg)
+from ar_markers_correction.nodes.messages import (SIM_T0 as T0, detections_msg, odom_tf_msg,
+                                                  truth_markers_msg, truth_odometry_msg)
 
 DEFAULTS = {
     'world': '',
@@ -244,12 +244,12 @@ class SimulatorNode(object):
     # -- outputs -----------------------------------------------------------------------
 
     def publish_odom(self, t, pose, twist):
-        od = _odom_msg(t, pose, twist)
+        od = truth_odometry_msg(t, pose, twist)
         od.header.stamp = self.stamp(t)
         od.header.frame_id = self.cfg['odom_frame']
         od.child_frame_id = self.cfg['base_frame']
         self.odom_pub.publish(od)
-        self.tf_pub.publish(_tf_msg(od))
+        self.tf_pub.publish(odom_tf_msg(od))
         self.published['odom'] += 1
 
     def publish_camera(self, t, pose, detections):
@@ -268,7 +268,7 @@ class SimulatorNode(object):
             self.info_pub.publish(camera_info_msg(self.renderer.camera, msg.header))
             self.image_pub.publish(msg)
         else:
-            arr = _detections_msg(t, detections, self.camera_frame)
+            arr = detections_msg(t, detections, self.camera_frame)
             for m in arr.markers:
                 m.header.stamp = stamp
             self.det_pub.publish(arr)

@@ -11,7 +11,7 @@ from visualization_msgs.msg import MarkerArray
 
 from ar_markers_correction.core.transforms import quaternion_to_yaw
 from ar_markers_correction.datasets.mrclam import CAMERA_FRAME, frames
-from ar_markers_correction.tools import sim_bag
+from ar_markers_correction.nodes import messages
 
 TOPICS = {'odom': '/odom', 'tf': '/tf', 'markers': '/ar_detector/ar_markers',
           'truth': '/ground_truth/odom', 'truth_map': '/ground_truth/markers'}
@@ -37,7 +37,7 @@ def _bag_items(conv):
 def _command_msg(conv, k, t):
     """/odom of command ``k`` at the bag-relative time ``t`` (s): the dead-reckoned pose (no
     covariance), the command as the twist with the :data:`README_TWIST_SIGMA` covariance."""
-    m = sim_bag._odom_msg(t, conv.dead_reckoning[k], (conv.odom_v[k], conv.odom_w[k]))
+    m = messages.truth_odometry_msg(t, conv.dead_reckoning[k], (conv.odom_v[k], conv.odom_w[k]))
     m.pose.covariance = [0.0] * 36
     av, bv = README_TWIST_SIGMA['v']
     aw, bw = README_TWIST_SIGMA['w']
@@ -52,7 +52,7 @@ def _write_truth_map(bag, conv, t):
     """The latched ``/ground_truth/markers`` of the landmark map at the bag-relative ``t``."""
     ids = sorted(conv.landmarks)
     xyz = [(conv.landmarks[i][0], conv.landmarks[i][1], 0.0) for i in ids]
-    bag.write(TOPICS['truth_map'], sim_bag.truth_markers_msg(t, ids, xyz), sim_bag._stamp(t),
+    bag.write(TOPICS['truth_map'], messages.truth_markers_msg(t, ids, xyz), messages.sim_stamp(t),
               connection_header={'latching': '1', 'topic': TOPICS['truth_map'],
                                  'type': 'visualization_msgs/MarkerArray',
                                  'md5sum': MarkerArray._md5sum,
@@ -71,7 +71,7 @@ def write_bag(conv, path, progress=None):
     * ``/ground_truth/odom`` (nav_msgs/Odometry, ``map`` → ``base_link``): Vicon;
     * ``/ground_truth/markers`` (latched, once): the landmark map (``sim_bag`` layout).
 
-    Stamps: :data:`sim_bag.T0` + (t − ``conv.t_start``); LZ4-compressed (a robot is ~100 MB
+    Stamps: :data:`messages.SIM_T0` + (t − ``conv.t_start``); LZ4-compressed (a robot is ~100 MB
     uncompressed). ``progress``, if given, is called with the fraction written. Returns the
     message counts per topic.
     """
@@ -87,14 +87,14 @@ def write_bag(conv, path, progress=None):
             if kind == 'odom':
                 m = _command_msg(conv, payload, rel(t))
                 bag.write(TOPICS['odom'], m, m.header.stamp)
-                bag.write(TOPICS['tf'], sim_bag._tf_msg(m), m.header.stamp)
+                bag.write(TOPICS['tf'], messages.odom_tf_msg(m), m.header.stamp)
                 counts[TOPICS['tf']] += 1
             elif kind == 'truth':
-                m = sim_bag._odom_msg(rel(t), conv.truth_pose[payload], (0.0, 0.0))
+                m = messages.truth_odometry_msg(rel(t), conv.truth_pose[payload], (0.0, 0.0))
                 m.header.frame_id = 'map'
                 bag.write(TOPICS['truth'], m, m.header.stamp)
             else:
-                m = sim_bag._detections_msg(rel(t), payload, CAMERA_FRAME)
+                m = messages.detections_msg(rel(t), payload, CAMERA_FRAME)
                 bag.write(TOPICS['markers'], m, m.markers[0].header.stamp)
             counts[TOPICS[kind]] += 1
             if progress is not None and n % 5000 == 0:
@@ -146,5 +146,5 @@ def bag_events(path):
 
 
 def bag_epoch():
-    """Bag stamp (s) of the time origin ``t_start``: :data:`sim_bag.T0`."""
-    return sim_bag.T0
+    """Bag stamp (s) of the time origin ``t_start``: :data:`messages.SIM_T0`."""
+    return messages.SIM_T0

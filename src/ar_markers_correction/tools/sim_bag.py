@@ -23,88 +23,13 @@ import math
 
 import numpy as np
 import rosbag
-import rospy
-from geometry_msgs.msg import TransformStamped
-from nav_msgs.msg import Odometry
-from tf2_msgs.msg import TFMessage
-from visualization_msgs.msg import Marker, MarkerArray
+from visualization_msgs.msg import MarkerArray
 
-from ar_markers_correction.core.transforms import yaw_to_quaternion
+from ar_markers_correction.nodes.messages import (SIM_T0, detections_msg, odom_tf_msg, sim_stamp,
+                                                  truth_markers_msg, truth_odometry_msg)
 
-T0 = 1.6e9
-TRUTH_SIGMA = 1e-4  # m / rad: nominal covariance of the ground truth in /odom
-
-
-def _stamp(t):
-    return rospy.Time.from_sec(T0 + float(t))
-
-
-def _odom_msg(t, pose, twist):
-    m = Odometry()
-    m.header.stamp = _stamp(t)
-    m.header.frame_id = 'odom'
-    m.child_frame_id = 'base_link'
-    m.pose.pose.position.x, m.pose.pose.position.y = float(pose[0]), float(pose[1])
-    q = yaw_to_quaternion(float(pose[2]))
-    o = m.pose.pose.orientation
-    o.x, o.y, o.z, o.w = q
-    cov = [0.0] * 36
-    for i in (0, 7, 14, 21, 28, 35):
-        cov[i] = TRUTH_SIGMA ** 2
-    m.pose.covariance = cov
-    m.twist.twist.linear.x = float(twist[0])
-    m.twist.twist.angular.z = float(twist[1])
-    m.twist.covariance = cov
-    return m
-
-
-def _tf_msg(odom):
-    tf = TransformStamped()
-    tf.header = odom.header
-    tf.child_frame_id = odom.child_frame_id
-    p = odom.pose.pose
-    tf.transform.translation.x, tf.transform.translation.y = p.position.x, p.position.y
-    tf.transform.rotation = p.orientation
-    return TFMessage([tf])
-
-
-def _detections_msg(t, detections, frame_id):
-    arr = MarkerArray()
-    for mid, x, y, z in detections:
-        m = Marker()
-        m.header.stamp = _stamp(t)
-        m.header.frame_id = frame_id
-        m.ns = 'aruco'
-        m.id = int(mid)
-        m.type = Marker.CUBE
-        m.pose.position.x, m.pose.position.y, m.pose.position.z = x, y, z
-        m.pose.orientation.w = 1.0
-        m.scale.x = m.scale.y = 0.15
-        m.scale.z = 0.01
-        m.color.g = m.color.a = 1.0
-        arr.markers.append(m)
-    return arr
-
-
-def truth_markers_msg(t, ids, xyz, frame_id='map'):
-    """The true marker map as a MarkerArray (cubes + id labels)."""
-    arr = MarkerArray()
-    for mid, p in zip(ids, xyz):
-        for ns, kind in (('truth', Marker.CUBE), ('truth_labels', Marker.TEXT_VIEW_FACING)):
-            m = Marker()
-            m.header.stamp = _stamp(t)
-            m.header.frame_id = frame_id
-            m.ns, m.id, m.type = ns, int(mid), kind
-            m.pose.position.x, m.pose.position.y = float(p[0]), float(p[1])
-            m.pose.position.z = float(p[2]) if kind == Marker.CUBE else float(p[2]) + 0.3
-            m.pose.orientation.w = 1.0
-            m.scale.x = m.scale.y = m.scale.z = 0.1
-            m.color.g = m.color.b = 0.8
-            m.color.a = 1.0
-            if kind == Marker.TEXT_VIEW_FACING:
-                m.text = 'true %d' % int(mid)
-            arr.markers.append(m)
-    return arr
+#: The bags' epoch (s), :data:`messages.SIM_T0`.
+T0 = SIM_T0
 
 
 def write_bag(run, path, progress=None):
@@ -123,7 +48,7 @@ def write_bag(run, path, progress=None):
     done = 0
     with rosbag.Bag(path, 'w', compression=rosbag.Compression.NONE) as bag:
         gt = truth_markers_msg(run.t[0], run.marker_ids, run.marker_xyz)
-        bag.write('/ground_truth/markers', gt, _stamp(run.t[0]),
+        bag.write('/ground_truth/markers', gt, sim_stamp(run.t[0]),
                   connection_header=dict(latched, topic='/ground_truth/markers',
                                          type='visualization_msgs/MarkerArray',
                                          md5sum=MarkerArray._md5sum,
@@ -134,21 +59,22 @@ def write_bag(run, path, progress=None):
             # frames stamped before this odometry go first (bag order = time order)
             while fi < len(frames) and frames[fi][0] <= run.t[k]:
                 t, dets = frames[fi]
-                bag.write('/ar_detector/ar_markers', _detections_msg(t, dets, camera_frame),
-                          _stamp(t))
+                bag.write('/ar_detector/ar_markers', detections_msg(t, dets, camera_frame),
+                          sim_stamp(t))
                 counts['/ar_detector/ar_markers'] += 1
                 fi += 1
                 done += 1
-            od = _odom_msg(run.t[k], run.pose[k], run.twist[k])
+            od = truth_odometry_msg(run.t[k], run.pose[k], run.twist[k])
             bag.write('/odom', od, od.header.stamp)
-            bag.write('/tf', _tf_msg(od), od.header.stamp)
+            bag.write('/tf', odom_tf_msg(od), od.header.stamp)
             counts['/odom'] += 1
             counts['/tf'] += 1
             done += 1
             if progress is not None and k % 500 == 0:
                 progress(done / float(n_total))
         for t, dets in frames[fi:]:
-            bag.write('/ar_detector/ar_markers', _detections_msg(t, dets, camera_frame), _stamp(t))
+            bag.write('/ar_detector/ar_markers', detections_msg(t, dets, camera_frame),
+                      sim_stamp(t))
             counts['/ar_detector/ar_markers'] += 1
     if progress is not None:
         progress(1.0)
