@@ -1,4 +1,4 @@
-"""The ROS-free EKF-SLAM pipeline (ekf_pipeline.EkfSlamPipeline) on a seeded synthetic run.
+"""The ROS-free EKF-SLAM pipeline (core.pipeline.EkfSlamPipeline) on a seeded synthetic run.
 
 The run is generated here, independently of the package's simulator: a unicycle driving a
 circle, the noisy twist the odomNoise node would publish, and markers seen in the robot frame

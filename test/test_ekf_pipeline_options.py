@@ -1,7 +1,7 @@
 """The EKF pipeline's options for other robots' odometry and sensors (all off by default).
 
 ``odom_twist_hold``, ``odom_delay``, ``odom_twist_scale``, ``integrator_noise: velocity``,
-``measurement_cov_frame: ray`` and ``lost_robot_inflation`` (ekf_pipeline's docstring), each
+``measurement_cov_frame: ray`` and ``lost_robot_inflation`` (docs/decisions.md), each
 against a hand computation. They were added for the MRCLAM data (commanded velocities of an
 iRobot Create, a range/bearing camera); the defaults keep the TurtleBot behaviour, which the
 other test files hold.

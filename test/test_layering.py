@@ -10,8 +10,10 @@ PKG_DIR = os.path.join(ROOT, 'src', 'ar_markers_correction')
 PKG = 'ar_markers_correction'
 #: Subpackages that must run without ROS (numpy, OpenCV, yaml only).
 ROS_FREE = ('filters', 'core', 'vision', 'sim', 'evaluation', 'datasets', 'calibration')
-#: Top-level modules that must run without ROS.
-ROS_FREE_MODULES = ('__init__', 'paths')
+#: The ROS side: may import ROS.
+ROS_SIDE = ('nodes', 'tools')
+#: Modules that must run without ROS although they sit elsewhere (the options of the nodes).
+ROS_FREE_MODULES = ('ar_markers_correction.paths', 'ar_markers_correction.nodes.params')
 ROS_MODULES = ('rospy', 'rosbag', 'tf2_ros', 'tf', 'rostest', 'roslaunch', 'message_filters',
                'cv_bridge', 'actionlib', 'dynamic_reconfigure', 'diagnostic_updater')
 
@@ -57,8 +59,31 @@ def is_ros(mod):
 
 def ros_free(name):
     parts = name.split('.')
-    return (len(parts) >= 2 and parts[1] in ROS_FREE) or (
-        len(parts) == 2 and parts[1] in ROS_FREE_MODULES) or name == PKG
+    return (len(parts) >= 2 and parts[1] in ROS_FREE) or name in ROS_FREE_MODULES or name == PKG
+
+
+def find_cycles(graph):
+    """Import cycles of ``graph`` (``{module: set of modules it imports}``), each as a list
+    ``[a, b, ..., a]``; edges to a module's own parent package are ignored (a package's
+    ``__init__`` importing its modules is no cycle)."""
+    graph = dict((n, set(m for m in deps if not n.startswith(m + '.')))
+                 for n, deps in graph.items())
+    state, stack, cycles = {}, [], []
+
+    def visit(n):
+        state[n] = 1
+        stack.append(n)
+        for m in sorted(graph.get(n, ())):
+            if state.get(m) == 1:
+                cycles.append(stack[stack.index(m):] + [m])
+            elif m not in state:
+                visit(m)
+        stack.pop()
+        state[n] = 2
+    for n in sorted(graph):
+        if n not in state:
+            visit(n)
+    return cycles
 
 
 def test_the_ros_free_folders_import_no_ros_module():
@@ -80,29 +105,33 @@ def test_the_ros_free_folders_import_only_ros_free_package_modules():
     assert not bad, '\n'.join(bad)
 
 
+def test_every_folder_is_either_ros_free_or_ros_side():
+    folders = set(n.split('.')[1] for n in modules() if n.count('.') >= 1)
+    folders = set(f for f in folders if os.path.isdir(os.path.join(PKG_DIR, f)))
+    assert folders == set(ROS_FREE) | set(ROS_SIDE), folders ^ (set(ROS_FREE) | set(ROS_SIDE))
+
+
+def test_no_tool_imports_a_node_module():
+    bad = []
+    for name, path in sorted(modules().items()):
+        if name.startswith(PKG + '.tools.'):
+            bad += ['%s imports %s' % (name, m) for m in sorted(imports(name, path))
+                    if m.startswith(PKG + '.nodes.') and m.rpartition('.')[2].endswith('_node')]
+    assert not bad, '\n'.join(bad)
+
+
 def test_the_package_has_no_import_cycle():
     mods = modules()
     graph = dict((n, set(m for m in imports(n, p) if m in mods and m != n))
                  for n, p in mods.items())
-    # a package's __init__ importing its own modules is no cycle of the modules
-    for n in graph:
-        graph[n] = set(m for m in graph[n] if not n.startswith(m + '.'))
-    state, stack, cycles = {}, [], []
-
-    def visit(n):
-        state[n] = 1
-        stack.append(n)
-        for m in sorted(graph[n]):
-            if state.get(m) == 1:
-                cycles.append(stack[stack.index(m):] + [m])
-            elif m not in state:
-                visit(m)
-        stack.pop()
-        state[n] = 2
-    for n in sorted(graph):
-        if n not in state:
-            visit(n)
+    cycles = find_cycles(graph)
     assert not cycles, '\n'.join(' -> '.join(c) for c in cycles)
+
+
+def test_the_cycle_finder_finds_a_cycle():
+    assert find_cycles({'a': {'b'}, 'b': {'c'}, 'c': {'a'}, 'd': {'a'}}) == [['a', 'b', 'c', 'a']]
+    assert find_cycles({'p.x': {'p'}, 'p': {'p.x'}}) == []     # a package and its module
+    assert find_cycles({'a': {'b'}, 'b': set()}) == []
 
 
 def test_the_checker_sees_a_violation():
@@ -117,6 +146,9 @@ def test_the_checker_sees_a_violation():
         os.unlink(f.name)
     assert 'rospy' in found and 'geometry_msgs.msg' in found and is_ros('geometry_msgs.msg')
     assert 'ar_markers_correction.nodes' in found
+    assert ros_free('ar_markers_correction.core.pipeline')
+    assert ros_free('ar_markers_correction.nodes.params')
+    assert not ros_free('ar_markers_correction.nodes.ekf_node')
 
 
 def test_setup_py_lists_every_subpackage():

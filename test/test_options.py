@@ -12,13 +12,11 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def node_tables():
-    pytest.importorskip('rospy')
-    from ar_markers_correction.tools import options_doc
+    from ar_markers_correction.tools import options_doc   # imports no ROS module
     return options_doc.nodes()
 
 
 def test_every_option_has_a_doc_a_group_and_a_valid_default():
-    pytest.importorskip('rospy')
     for _, _, tables in node_tables():
         for table in tables:
             for o in table:
@@ -28,6 +26,8 @@ def test_every_option_has_a_doc_a_group_and_a_valid_default():
 
 def test_config_files_hold_every_option_with_its_default_and_nothing_else():
     for node, config, tables in node_tables():
+        if config is None:
+            continue
         with open(os.path.join(ROOT, config)) as f:
             values = yaml.safe_load(f)
         known = combine(node, *tables).defaults()
@@ -37,7 +37,6 @@ def test_config_files_hold_every_option_with_its_default_and_nothing_else():
 
 
 def test_parameters_doc_is_generated_from_the_tables():
-    pytest.importorskip('rospy')
     from ar_markers_correction.tools import options_doc
     with open(os.path.join(ROOT, 'docs', 'parameters.md')) as f:
         text = f.read()

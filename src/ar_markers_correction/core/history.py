@@ -3,8 +3,8 @@
 :class:`RunHistory` holds the run: every integrated odometry piece and every applied marker
 frame with the sightings as the filter used them, the initial pose prior and a prior map.
 :class:`HistoryRecorder` is the pipeline's recorder (restarted by every reset);
-:class:`NoHistory` the recorder of a pipeline that does not record. Memory: ~270 bytes per
-odometry message, ~600 per marker frame + ~300 per sighting (measured, ``docs/decisions.md``).
+:class:`NoHistory` the recorder of a pipeline that does not record. Its memory grows with the
+run (``docs/decisions.md``, "Smoothing a run").
 """
 from collections import OrderedDict
 

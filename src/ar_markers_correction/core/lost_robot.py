@@ -15,6 +15,7 @@ import math
 import numpy as np
 
 from ar_markers_correction.core.options import OptionTable, option
+from ar_markers_correction.filters.ekf import GATED
 
 OPTIONS = OptionTable('lost robot', [
     option('lost_robot_inflation', 0.0,
@@ -29,7 +30,7 @@ OPTIONS = OptionTable('lost robot', [
 
 def _all_gated(decisions):
     return not any(d.accepted for d in decisions) and all(
-        getattr(d, 'reason', 'gated') == 'gated' for d in decisions)
+        getattr(d, 'reason', GATED) == GATED for d in decisions)
 
 
 class NeverLost(object):

@@ -23,6 +23,7 @@ from collections import OrderedDict
 import numpy as np
 
 from ar_markers_correction.filters import TurtlebotEkfSlam, TurtlebotVelocityEkf, VelocityIntegrator
+from ar_markers_correction.filters.ekf import GATED
 from ar_markers_correction.core import (landmark_init, lost_robot, measurement_model,
                                         motion_model, timeline)
 from ar_markers_correction.core.history import HistoryRecorder, NoHistory
@@ -253,7 +254,7 @@ class EkfSlamPipeline(object):
             if d.accepted:
                 self._counters['updates'] += 1
                 self.book.observations[s] += 1
-            elif getattr(d, 'reason', 'gated') == 'gated':
+            elif getattr(d, 'reason', GATED) == GATED:
                 self._counters['gated'] += 1
             else:
                 self._counters['refused'] += 1

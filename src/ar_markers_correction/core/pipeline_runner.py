@@ -2,7 +2,7 @@
 
 :class:`PipelineRunner` holds the three cores the nodes wrap (:class:`odom_noise.NoisyOdometry`,
 :class:`corrector.MarkerCorrector` + :func:`corrector.transform_marker` with the static camera
-mount, :class:`ekf_pipeline.EkfSlamPipeline`) and feeds them the way the nodes do. The offline
+mount, :class:`pipeline.EkfSlamPipeline`) and feeds them the way the nodes do. The offline
 runner (:mod:`offline`, bags) and the seeded Monte-Carlo checks of the bundled runs
 (:func:`run_simulation`, arrays straight from the simulator) both go through it, so what they
 measure is what the nodes compute.
@@ -49,7 +49,7 @@ class PipelineRunner(object):
     seed : int
         Seed of the odometry noise (``odomNoise``'s ``~seed``).
     ekf_params, noise_params : dict, optional
-        Overrides of ``ekf_pipeline.DEFAULTS`` and of :data:`NOISE_DEFAULTS`.
+        Overrides of ``pipeline.DEFAULTS`` and of :data:`NOISE_DEFAULTS`.
     correction : bool
         The corrector's bias surfaces on (``correction_enabled``).
     calibration_file : str
@@ -60,7 +60,7 @@ class PipelineRunner(object):
     noise : bool
         False: the EKF reads the odometry itself (corrector.launch ``noise:=false``).
     history : bool
-        The EKF records its inputs for :meth:`ekf_pipeline.EkfSlamPipeline.smooth`.
+        The EKF records its inputs for :meth:`pipeline.EkfSlamPipeline.smooth`.
     """
 
     def __init__(self, seed=1, ekf_params=None, noise_params=None, correction=True,

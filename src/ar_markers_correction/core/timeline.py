@@ -17,6 +17,7 @@ than the oldest kept segment) too old.
 """
 import copy
 
+from ar_markers_correction.core.history import NoHistory
 from ar_markers_correction.core.options import OptionTable, option
 from ar_markers_correction.core.outcomes import Status
 
@@ -28,13 +29,6 @@ OPTIONS = OptionTable('timing', [
     option('max_queued_frames', 30,
            'frames waiting for the odometry to reach their stamp (~2 s at 15 Hz)', group='timing'),
 ])
-
-
-class NoRecorder(object):
-    """Receives nothing (the pipeline without history)."""
-
-    def add_piece(self, start, end, twist, extra=None):
-        pass
 
 
 class Timeline(object):
@@ -52,7 +46,7 @@ class Timeline(object):
 
     def __init__(self, params, motion, recorder=None):
         self.motion = motion
-        self.recorder = recorder if recorder is not None else NoRecorder()
+        self.recorder = recorder if recorder is not None else NoHistory()
         self.reset_jump = float(params['reset_jump'])
         self.max_age = float(params['max_marker_age'])
         self.max_queued = int(params['max_queued_frames'])

@@ -62,6 +62,7 @@ import os
 
 import numpy as np
 
+from ar_markers_correction.filters.angles import wrap_angle
 from ar_markers_correction.paths import SOURCE_ROOT
 
 #: Subjects of the five robots (Barcodes.dat); sightings of them are not landmarks.
@@ -240,7 +241,7 @@ def dead_reckon(t, v, w, pose0):
             rad = v[k] / w[k]
             x += rad * (math.sin(th + dth) - math.sin(th))
             y += rad * (math.cos(th) - math.cos(th + dth))
-        th = math.atan2(math.sin(th + dth), math.cos(th + dth))
+        th = float(wrap_angle(th + dth))
     return out
 
 

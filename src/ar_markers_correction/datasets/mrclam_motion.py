@@ -15,7 +15,7 @@ from ar_markers_correction.filters import TurtlebotVelocityEkf, VelocityIntegrat
 def command_pieces(conv, ekf_params):
     """The odometry as the EKF integrates it: pieces ``(a, b, vx, w)`` (arrays (N-1,)).
 
-    With ``ekf_pipeline`` options ``odom_twist_hold: next``, ``odom_delay``,
+    With ``core.pipeline`` options ``odom_twist_hold: next``, ``odom_delay``,
     ``odom_twist_scale`` and ``max_dt``: command ``k`` (scaled) holds over
     ``[t_k + delay, t_{k+1} + delay]``; a piece longer than ``max_dt`` integrates only
     ``max_dt`` of it, as the EKF does. Duplicate stamps are dropped (the EKF's

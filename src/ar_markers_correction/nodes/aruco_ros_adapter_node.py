@@ -27,9 +27,10 @@ import rospy
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ar_markers_correction.nodes.detection_msgs import markers_from_aruco_ros
+from ar_markers_correction.nodes import params
 from ar_markers_correction.nodes.ros_util import get_params
 
-DEFAULTS = {'frame_id': '', 'marker_size': 0.15}
+DEFAULTS = params.ARUCO_ROS_ADAPTER.defaults()
 
 
 def import_aruco_msgs():

@@ -36,16 +36,10 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from ar_markers_correction.msg import PointArray
 
+from ar_markers_correction.nodes import params
 from ar_markers_correction.nodes.ros_util import get_params
 
-DEFAULTS = {
-    'lifetime': 1.0,
-    'diameter': 0.08,
-    'height': 0.3,
-    'text_height': 0.1,
-    'label_offset': 0.12,
-    'color': [1.0, 0.85, 0.0, 1.0],
-}
+DEFAULTS = params.CORRECTED_VIZ.defaults()
 
 
 def detection_markers(msg, lifetime=1.0, diameter=0.08, height=0.3, text_height=0.1,

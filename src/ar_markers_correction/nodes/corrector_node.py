@@ -47,29 +47,13 @@ from visualization_msgs.msg import MarkerArray
 from ar_markers_correction.msg import BetterPoints, PointArray
 
 from ar_markers_correction.core.calibration_model import CalibrationModel
-from ar_markers_correction.core.corrector import (DEFAULT_ACCEPTED_IDS, MarkerCorrector,
-                                                  REJECTION_REASONS, transform_marker)
-from ar_markers_correction.core.options import OptionTable, option
+from ar_markers_correction.core.corrector import (MarkerCorrector, REJECTION_REASONS,
+                                                  transform_marker)
+from ar_markers_correction.nodes import params
 from ar_markers_correction.nodes.ros_util import Diagnostics, DropCounter, get_params
 from ar_markers_correction.core.transforms import quaternion_to_matrix
 
-OPTIONS = OptionTable('corrector', [
-    option('accepted_ids', list(DEFAULT_ACCEPTED_IDS),
-           "ArUco ids kept (the thesis' markersAcceptats)", group='corrector'),
-    option('max_range', 4.5, 'm, largest accepted corrected z', group='corrector'),
-    option('camera_frame', 'camera_aruco', "frame of the detections (the thesis' name)",
-           group='corrector'),
-    option('use_message_frame', False, "true: use each marker's header.frame_id instead",
-           group='corrector'),
-    option('target_frame', 'base_link', 'frame of /correctedPosition', group='corrector'),
-    option('calibration_file', '', "calibration YAML; '' = the thesis' coefficients",
-           group='corrector'),
-    option('correction_enabled', True, 'false: bias surfaces off, deviation model kept',
-           group='corrector'),
-    option('tf_timeout', 0.2, 's to wait for camera_frame → target_frame at a message\'s stamp',
-           group='corrector'),
-    option('reset_jump', 1.0, 's, a larger jump back in stamps is a restart', group='corrector'),
-])
+OPTIONS = params.CORRECTOR
 DEFAULTS = OPTIONS.defaults()
 
 REASON_TEXT = {

@@ -6,7 +6,7 @@ One ``Marker`` per detected ArUco (SPEC "Detector input"): ``id`` = ArUco id, ``
 the image's (stamp and optical frame), ``pose.position`` = marker centre in the camera optical
 frame (x right, y down, z forward, m), ``pose.orientation`` = the marker's rotation in that
 frame; drawn in rviz as a flat green cube of the marker's size (namespace ``aruco``, as the
-simulated bags of :mod:`sim_bag`).
+simulated bags, :func:`nodes.messages.detections_msg`).
 """
 import math
 

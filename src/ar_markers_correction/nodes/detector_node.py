@@ -52,34 +52,14 @@ import rospy
 from sensor_msgs.msg import CameraInfo, Image
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ar_markers_correction.vision.aruco_detection import (CORNER_REFINEMENTS, DEFAULT_DICTIONARY,
-                                                          DEFAULT_MARKER_SIZE,
-                                                          DEFAULT_MIN_MARKER_DISTANCE_RATE,
-                                                          ArucoMarkerDetector, draw_detections)
+from ar_markers_correction.vision.aruco_detection import ArucoMarkerDetector, draw_detections
 from ar_markers_correction.nodes.detection_msgs import markers_from_detections
 from ar_markers_correction.nodes.image_conversion import (ImageConversionError,
                                                           image_to_detector_input, numpy_to_image)
-from ar_markers_correction.core.options import OptionTable, option
+from ar_markers_correction.nodes import params
 from ar_markers_correction.nodes.ros_util import get_params
 
-OPTIONS = OptionTable('detector', [
-    option('dictionary', DEFAULT_DICTIONARY, "ArUco dictionary (the thesis': OpenCV id 16)",
-           group='detector'),
-    option('marker_size', DEFAULT_MARKER_SIZE,
-           'm, side of the black square (printed 900 px; +50 px white margin)', group='detector'),
-    option('frame_id', '', "'' = the image's frame (camera_color_optical_frame)",
-           group='detector'),
-    option('corner_refinement', 'edges', 'corner refinement of cv2.aruco',
-           choices=tuple(CORNER_REFINEMENTS), group='detector'),
-    option('min_marker_distance_rate', DEFAULT_MIN_MARKER_DISTANCE_RATE,
-           "OpenCV's minMarkerDistanceRate (its default 0.05 loses thin-margin tags)",
-           group='detector'),
-    option('lazy', True, 'process images only while /ar_detector/* has subscribers',
-           group='detector'),
-    option('poll_period', 1.0, 's, wall clock, between two subscriber-count checks',
-           group='detector'),
-    option('error_period', 5.0, 's between two error messages of one kind', group='detector'),
-])
+OPTIONS = params.DETECTOR
 DEFAULTS = OPTIONS.defaults()
 
 DISTORTION_MODELS = ('plumb_bob', 'rational_polynomial', '')

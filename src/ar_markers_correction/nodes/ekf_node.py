@@ -89,7 +89,6 @@ from visualization_msgs.msg import MarkerArray
 
 from ar_markers_correction.msg import LandmarkArray, PointArray
 from ar_markers_correction.core.map_file import MapFileError, load_map, save_map
-from ar_markers_correction.core.options import OptionTable, option
 from ar_markers_correction.core.outcomes import Status
 from ar_markers_correction.core.pipeline import DEFAULTS, EkfSlamPipeline
 from ar_markers_correction.core.transforms import (quaternion_to_yaw, se2_compose, se2_inverse,
@@ -97,30 +96,10 @@ from ar_markers_correction.core.transforms import (quaternion_to_yaw, se2_compos
 from ar_markers_correction.nodes.messages import (landmark_array, landmark_marker_array,
                                                   map_msg, markers_from_points, path_msg,
                                                   pose_msg, smoothed_map_msg)
+from ar_markers_correction.nodes import params
 from ar_markers_correction.nodes.ros_util import Diagnostics, DropCounter, get_params
 
-NODE_OPTIONS = OptionTable('turtlebotEKF node', [
-    option('map_frame', 'map', 'frame of the estimate (REP 105 map)', group='frames'),
-    option('base_frame', 'base_link', 'robot frame; the corrected markers must be in it',
-           group='frames'),
-    option('odom_frame', 'odom_noise', 'frame of the input odometry, child of map with publish_tf',
-           group='frames'),
-    option('publish_tf', False, 'publish map → odom_frame (REP 105)', group='frames'),
-    option('path_period', 0.2, 's between two poses of ~path', group='outputs'),
-    option('path_max_length', 20000, 'poses kept in ~path', group='outputs'),
-    option('filter_file', '', "a student's filter classes (practice/); '' = the package's",
-           group='practice'),
-    option('map_file', '', "save/restore the landmark map here ('' = off)", group='map file'),
-    option('map_save_period', 10.0, 's between two map saves (and one at shutdown)',
-           group='map file'),
-    option('load_map', True, 'start from map_file when it exists', group='map file'),
-    option('smoother', False, 'record the run so that ~smooth can re-estimate it all',
-           group='smoothing'),
-    option('smoother_period', 0.0, 's between automatic smoothings (0 = on request only)',
-           group='smoothing'),
-    option('smoother_key_spacing', 1.0, 's, longest interval between two key poses of the smoother',
-           group='smoothing'),
-])
+NODE_OPTIONS = params.EKF_NODE
 NODE_DEFAULTS = NODE_OPTIONS.defaults()
 #: Filter counters that deserve a (throttled) warning when they grow.
 COUNTER_TEXT = {

@@ -40,17 +40,14 @@ from nav_msgs.msg import Odometry
 
 from ar_markers_correction.core.odom_noise import OPTIONS as injector_options
 from ar_markers_correction.core.odom_noise import NoisyOdometry, twist_covariance
-from ar_markers_correction.core.options import OptionTable, combine, option
+from ar_markers_correction.core.options import combine
 from ar_markers_correction.core.outcomes import Status
 from ar_markers_correction.nodes.ros_util import Diagnostics, DropCounter, get_params
 from ar_markers_correction.core.transforms import planar_covariance_6x6, quaternion_to_yaw
+from ar_markers_correction.nodes import params
 from ar_markers_correction.nodes.messages import noisy_odometry_msg
 
-#: The node's own options (frames); the injector's are ``core.odom_noise.OPTIONS``.
-OPTIONS = OptionTable('odomNoise node', [
-    option('frame_id', 'odom_noise', 'frame of /odomNoise', group='frames'),
-    option('child_frame_id', 'base_link', 'child frame of /odomNoise', group='frames'),
-])
+OPTIONS = params.ODOM_NOISE_NODE
 DEFAULTS = combine('odomNoise', injector_options, OPTIONS).defaults()
 
 

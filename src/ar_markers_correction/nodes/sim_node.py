@@ -1,8 +1,8 @@
 """Live simulator node (executable simulator_node.py, node ``simulator``).
 
 Drives a simulated run (:func:`simulator.simulate`) on the robot's topics as it happens, in
-real time or faster (``~rate_scale``), instead of writing a bag (:mod:`sim_bag`, whose
-message builders it reuses):
+real time or faster (``~rate_scale``), instead of writing a bag (:mod:`sim_bag`; both use the
+builders of :mod:`nodes.messages`):
 
 * ``/odom`` (nav_msgs/Odometry, ``odom`` → ``base_link``, the world's odometry rate, 50 Hz):
   the TRUE pose and twist (the thesis' ground truth) and ``/tf`` ``odom`` → ``base_link``;
@@ -24,8 +24,7 @@ message builders it reuses):
 When the run is over the robot stays parked (``~end_action`` ``hold``: odometry with zero
 twist, the camera still running) or the node exits (``shutdown``).
 
-Measured on the 2-core CI machine: rendering a 640x360 frame with noise and blur takes
-~2 ms (1280x720: ~7 ms); the detector needs ~10 ms per 640x360 frame (~26 ms at 1280x720).
+Its rendering cost: ``docs/decisions.md`` ("The simulator").
 
 ROS Parameters
 --------------
@@ -77,30 +76,12 @@ from ar_markers_correction.sim.sensor_model import invert_correction, sigma_mode
 from ar_markers_correction.sim.world import WorldError, load_world
 from ar_markers_correction.nodes.image_conversion import numpy_to_image
 from ar_markers_correction.vision.render import MarkerRenderer
+from ar_markers_correction.nodes import params
 from ar_markers_correction.nodes.ros_util import get_params
 from ar_markers_correction.nodes.messages import (SIM_T0 as T0, detections_msg, odom_tf_msg,
                                                   truth_markers_msg, truth_odometry_msg)
 
-DEFAULTS = {
-    'world': '',
-    'seed': 0,
-    'mode': 'detections',
-    'laps': 1,
-    'duration': 0.0,
-    'rate_scale': 1.0,
-    'publish_clock': None,
-    'start_delay': 1.0,
-    'wait_for_subscribers': True,
-    'wait_timeout': 30.0,
-    'end_action': 'hold',
-    'image_rate': 10.0,
-    'image_scale': 0.5,
-    'image_encoding': 'rgb8',
-    'image_noise': 2.0,
-    'image_blur': 0.5,
-    'odom_frame': 'odom',
-    'base_frame': 'base_link',
-}
+DEFAULTS = params.SIMULATOR.defaults()
 MODES = ('detections', 'images')
 END_ACTIONS = ('hold', 'shutdown')
 

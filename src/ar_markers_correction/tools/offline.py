@@ -9,7 +9,7 @@ of a live replay (``/odom``, ``/odomNoise``, ``/correctedPosition``, ``/turtlebo
 Differences from a live replay (what the agreement test tolerates): live, a marker frame
 reaches the EKF after the corrector's latency, possibly after newer odometry, and the pose
 published after an update is the one at the newest odometry; the pipeline applies every
-frame at its own stamp (see ``ekf_pipeline``), so the estimate is the same up to that
+frame at its own stamp (see ``core.timeline``), so the estimate is the same up to that
 ordering. The camera mount is the static transform ``corrector.launch`` would publish (the
 ``cam_*`` args).
 

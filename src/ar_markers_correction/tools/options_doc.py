@@ -16,17 +16,19 @@ from ar_markers_correction.paths import share_path
 
 
 def nodes():
-    """``[(node, config file, [tables])]`` of every node with an options table."""
+    """``[(node, config file or None, [tables])]`` of every node's options tables."""
     from ar_markers_correction.core import odom_noise, pipeline
-    from ar_markers_correction.nodes import corrector_node, detector_node, ekf_node
-    from ar_markers_correction.nodes.odom_noise_node import OPTIONS as ODOM_NOISE_NODE
+    from ar_markers_correction.nodes import params
     return [
         ('turtlebotEKF.py (turtlebotEKF)', 'config/ekf.yaml',
-         [ekf_node.NODE_OPTIONS] + _split(pipeline.OPTIONS)),
+         [params.EKF_NODE] + _split(pipeline.OPTIONS)),
         ('odomNoise.py (odomNoise)', 'config/odom_noise.yaml',
-         [odom_noise.OPTIONS, ODOM_NOISE_NODE]),
-        ('dataGetter.py (ar_marker_corrector)', 'config/corrector.yaml', [corrector_node.OPTIONS]),
-        ('aruco_detector.py (ar_detector)', 'config/detector.yaml', [detector_node.OPTIONS]),
+         [odom_noise.OPTIONS, params.ODOM_NOISE_NODE]),
+        ('dataGetter.py (ar_marker_corrector)', 'config/corrector.yaml', [params.CORRECTOR]),
+        ('aruco_detector.py (ar_detector)', 'config/detector.yaml', [params.DETECTOR]),
+        ('simulator_node.py (simulator)', None, _split(params.SIMULATOR)),
+        ('corrected_markers_viz.py', None, [params.CORRECTED_VIZ]),
+        ('aruco_ros_adapter.py', None, [params.ARUCO_ROS_ADAPTER]),
     ]
 
 
@@ -61,7 +63,8 @@ def markdown():
            'the defaults are also in the `config/` file named under the node. *Experimental*:',
            'off by default, kept for studies and comparisons, not for the robot.', '']
     for node, config, tables in nodes():
-        out += ['## %s' % node, '', 'Defaults: `%s`.' % config, '']
+        out += ['## %s' % node, '', ('Defaults: `%s`.' % config) if config else
+                'Defaults: in the table (no config file; launch files set what they change).', '']
         for table in tables:
             out += ['### %s' % table.title, '', '| parameter | default | allowed | meaning |',
                     '|---|---|---|---|']

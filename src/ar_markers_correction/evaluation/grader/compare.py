@@ -2,6 +2,8 @@
 number, where it is (array index) and the expected value."""
 import numpy as np
 
+from ar_markers_correction.filters.angles import wrap_angle
+
 #: Tolerances of the number comparisons.
 RTOL = 1e-6
 ATOL = 1e-9
@@ -43,7 +45,7 @@ def expect(what, got, expected, angles=(), initial=None, rtol=RTOL, atol=ATOL):
         raise CheckFailure('%s has shape %s, expected %s%s' % (what, g.shape, exp.shape, hint))
     diff = g - exp
     if len(angles) and diff.ndim == 1:
-        diff[list(angles)] = (diff[list(angles)] + np.pi) % (2 * np.pi) - np.pi
+        diff[list(angles)] = wrap_angle(diff[list(angles)])
     bad = ~(np.abs(diff) <= atol + rtol * np.abs(exp))
     if not bad.any():
         return

@@ -135,7 +135,7 @@ def run_filters(data, filter_classes=None, params=None, deadline=None):
         ``{'TurtlebotVelocityEkf': cls, 'VelocityIntegrator': cls, 'TurtlebotEkfSlam': cls}``
         (any subset); default: the package's.
     params : dict, optional
-        Overrides of ``ekf_pipeline.DEFAULTS``.
+        Overrides of ``core.pipeline.DEFAULTS``.
     deadline : float, optional
         ``time.time()`` after which :class:`CheckTimeout` is raised.
 

@@ -1,0 +1,129 @@
+"""The ROS parameters of every node, as options tables (ROS-free: no rospy, no messages).
+
+Each node reads its table with ``ros_util.get_params(TABLE.defaults())``; ``tools/options_doc``
+writes ``docs/parameters.md`` from these tables and ``test/test_options.py`` checks them
+against ``config/*.yaml`` — both without importing a node. The EKF's filter options are
+``core.pipeline.OPTIONS``, the noise injector's ``core.odom_noise.OPTIONS``.
+"""
+from ar_markers_correction.core.corrector import DEFAULT_ACCEPTED_IDS
+from ar_markers_correction.core.options import OptionTable, option
+from ar_markers_correction.vision.aruco_detection import (CORNER_REFINEMENTS, DEFAULT_DICTIONARY,
+                                                          DEFAULT_MARKER_SIZE,
+                                                          DEFAULT_MIN_MARKER_DISTANCE_RATE)
+
+EKF_NODE = OptionTable('turtlebotEKF node', [
+    option('map_frame', 'map', 'frame of the estimate (REP 105 map)', group='frames'),
+    option('base_frame', 'base_link', 'robot frame; the corrected markers must be in it',
+           group='frames'),
+    option('odom_frame', 'odom_noise', 'frame of the input odometry, child of map with publish_tf',
+           group='frames'),
+    option('publish_tf', False, 'publish map → odom_frame (REP 105)', group='frames'),
+    option('path_period', 0.2, 's between two poses of ~path', group='outputs'),
+    option('path_max_length', 20000, 'poses kept in ~path', group='outputs'),
+    option('filter_file', '', "a student's filter classes (practice/); '' = the package's",
+           group='practice'),
+    option('map_file', '', "save/restore the landmark map here ('' = off)", group='map file'),
+    option('map_save_period', 10.0, 's between two map saves (and one at shutdown)',
+           group='map file'),
+    option('load_map', True, 'start from map_file when it exists', group='map file'),
+    option('smoother', False, 'record the run so that ~smooth can re-estimate it all',
+           group='smoothing'),
+    option('smoother_period', 0.0, 's between automatic smoothings (0 = on request only)',
+           group='smoothing'),
+    option('smoother_key_spacing', 1.0, 's, longest interval between two key poses of the smoother',
+           group='smoothing'),
+])
+
+#: The node's own options (frames); the injector's are ``core.odom_noise.OPTIONS``.
+ODOM_NOISE_NODE = OptionTable('odomNoise node', [
+    option('frame_id', 'odom_noise', 'frame of /odomNoise', group='frames'),
+    option('child_frame_id', 'base_link', 'child frame of /odomNoise', group='frames'),
+])
+
+CORRECTOR = OptionTable('corrector', [
+    option('accepted_ids', list(DEFAULT_ACCEPTED_IDS),
+           "ArUco ids kept (the thesis' markersAcceptats)", group='corrector'),
+    option('max_range', 4.5, 'm, largest accepted corrected z', group='corrector'),
+    option('camera_frame', 'camera_aruco', "frame of the detections (the thesis' name)",
+           group='corrector'),
+    option('use_message_frame', False, "true: use each marker's header.frame_id instead",
+           group='corrector'),
+    option('target_frame', 'base_link', 'frame of /correctedPosition', group='corrector'),
+    option('calibration_file', '', "calibration YAML; '' = the thesis' coefficients",
+           group='corrector'),
+    option('correction_enabled', True, 'false: bias surfaces off, deviation model kept',
+           group='corrector'),
+    option('tf_timeout', 0.2, 's to wait for camera_frame → target_frame at a message\'s stamp',
+           group='corrector'),
+    option('reset_jump', 1.0, 's, a larger jump back in stamps is a restart', group='corrector'),
+])
+
+DETECTOR = OptionTable('detector', [
+    option('dictionary', DEFAULT_DICTIONARY, "ArUco dictionary (the thesis': OpenCV id 16)",
+           group='detector'),
+    option('marker_size', DEFAULT_MARKER_SIZE,
+           'm, side of the black square (printed 900 px; +50 px white margin)', group='detector'),
+    option('frame_id', '', "'' = the image's frame (camera_color_optical_frame)",
+           group='detector'),
+    option('corner_refinement', 'edges', 'corner refinement of cv2.aruco',
+           choices=tuple(CORNER_REFINEMENTS), group='detector'),
+    option('min_marker_distance_rate', DEFAULT_MIN_MARKER_DISTANCE_RATE,
+           "OpenCV's minMarkerDistanceRate (its default 0.05 loses thin-margin tags)",
+           group='detector'),
+    option('lazy', True, 'process images only while /ar_detector/* has subscribers',
+           group='detector'),
+    option('poll_period', 1.0, 's, wall clock, between two subscriber-count checks',
+           group='detector'),
+    option('error_period', 5.0, 's between two error messages of one kind', group='detector'),
+])
+
+#: simulator_node.py
+SIMULATOR = OptionTable('simulator', [
+    option('world', '', 'world YAML (config/worlds/*.yaml; required)', group='simulator'),
+    option('seed', 0, 'seed of the detection noise (detections) or the image noise (images)',
+           group='simulator'),
+    option('mode', 'detections', 'what the camera publishes', choices=('detections', 'images'),
+           group='simulator'),
+    option('laps', 1, 'laps of the route; 0 = drive until duration', group='simulator'),
+    option('duration', 0.0, 's of simulated time; 0 = until the laps are done', group='simulator'),
+    option('rate_scale', 1.0, 'simulated seconds per wall second (> 1 needs /use_sim_time)',
+           group='simulator'),
+    option('publish_clock', None, 'publish /clock (default: /use_sim_time)', group='simulator'),
+    option('start_delay', 1.0, 'wall s between the subscribers being there and the start',
+           group='simulator'),
+    option('wait_for_subscribers', True, 'start only when /odom and the camera have subscribers',
+           group='simulator'),
+    option('wait_timeout', 30.0, 'wall s to wait for them at most', group='simulator'),
+    option('end_action', 'hold', 'after the run: park the robot or exit',
+           choices=('hold', 'shutdown'), group='simulator'),
+    option('image_rate', 10.0, 'Hz (images mode)', group='images'),
+    option('image_scale', 0.5, 'image size / 1280x720 (K scaled with it)', group='images'),
+    option('image_encoding', 'rgb8', "realsense2_camera's rgb8, bgr8 or mono8",
+           choices=('rgb8', 'bgr8', 'mono8'), group='images'),
+    option('image_noise', 2.0, 'Gaussian pixel noise, grey levels', group='images'),
+    option('image_blur', 0.5, 'Gaussian blur, px', group='images'),
+    option('odom_frame', 'odom', 'frame of /odom', group='frames'),
+    option('base_frame', 'base_link', 'robot frame', group='frames'),
+])
+
+#: corrected_markers_viz.py
+CORRECTED_VIZ = OptionTable('corrected markers display', [
+    option('lifetime', 1.0, 's a detection stays drawn without a newer frame (0 = forever)',
+           group='display'),
+    option('diameter', 0.08, 'm, sphere diameter', group='display'),
+    option('height', 0.3, "m, z the spheres are drawn at (negative: the measured z)",
+           group='display'),
+    option('text_height', 0.1, 'm, id label height', group='display'),
+    option('label_offset', 0.12, 'm, the label beside the sphere (+y of its frame)',
+           group='display'),
+    option('color', [1.0, 0.85, 0.0, 1.0], 'sphere colour r, g, b, a (yellow)', shape=4,
+           group='display'),
+])
+
+#: aruco_ros_adapter.py
+ARUCO_ROS_ADAPTER = OptionTable('aruco_ros adapter', [
+    option('frame_id', '', "frame of the published markers; '' = each marker's own",
+           group='adapter'),
+    option('marker_size', 0.15, 'm, the size written into the forwarded markers',
+           group='adapter'),
+])
