@@ -25,6 +25,11 @@ if not hasattr(cv2, 'aruco'):
     pytest.skip('this OpenCV has no aruco module', allow_module_level=True)
 
 from ar_markers_correction.vision import aruco_detection as ad  # noqa: E402
+from ar_markers_correction.vision.aruco_api import (generate_marker_image,  # noqa: E402
+                                                    has_detector_class)
+from ar_markers_correction.vision.drawing import draw_detections  # noqa: E402
+from ar_markers_correction.vision.marker_pose import (rvec_to_matrix,  # noqa: E402
+                                                      rvec_to_quaternion)
 from ar_markers_correction.sim.camera_geometry import (camera_position,  # noqa: E402
                                                        optical_positions)
 from ar_markers_correction.sim.world import CameraModel, Marker  # noqa: E402
@@ -121,10 +126,7 @@ def test_marker_seen_from_behind_is_not_drawn():
 
 @pytest.mark.parametrize('marker_id', [0, 16, 20, 23, 25, 511, 1023])
 def test_generated_marker_decodes_to_its_id(marker_id):
-    img = ad.generate_marker_image('DICT_ARUCO_ORIGINAL', marker_id, 900, 50)
-    assert img.shape == (1000, 1000) and img.dtype == np.uint8
-    assert np.all(img[:50] == 255) and np.all(img[:, -50:] == 255)   # the white margin
-    assert img[60, 60] == 0                                           # the black border
+    img = generate_marker_image('DICT_ARUCO_ORIGINAL', marker_id, 900, 50)
     det = ad.ArucoMarkerDetector()
     ids, corners, _ = det.find_markers(img)
     assert ids.tolist() == [marker_id]
@@ -132,7 +134,7 @@ def test_generated_marker_decodes_to_its_id(marker_id):
     np.testing.assert_allclose(corners[0], [[50, 50], [950, 50], [950, 950], [50, 950]],
                                atol=1.5)
     # also on a grey background, smaller (the thin-margin case of the renderer)
-    small = ad.generate_marker_image('DICT_ARUCO_ORIGINAL', marker_id, 140, 8)
+    small = generate_marker_image('DICT_ARUCO_ORIGINAL', marker_id, 140, 8)
     canvas = np.full((300, 300), 128, np.uint8)
     canvas[60:216, 80:236] = small
     assert det.find_markers(canvas)[0].tolist() == [marker_id]
@@ -171,69 +173,41 @@ def test_orientation_from_rvec():
     for yaw in (0.0, 40.0, -30.0):
         m = place(20, 1.0, 5, yaw)
         res = det.detect(MarkerRenderer([m], mount=MOUNT, camera=cam).render(POSE))
-        R = ad.rvec_to_matrix(res.rvecs[0])
+        R = rvec_to_matrix(res.rvecs[0])
         # marker axes in the optical frame: y up (optical -y) whatever the yaw
         np.testing.assert_allclose(R[:, 1], [0, -1, 0], atol=0.03)
         z_axis = R[:, 2]        # out of the face: towards the camera, turned by the yaw
         seen_yaw = -math.degrees(math.atan2(-z_axis[0], -z_axis[2])) - 5.0
         assert abs(seen_yaw - yaw) < 3.0, (yaw, seen_yaw)
-        q = ad.rvec_to_quaternion(res.rvecs[0])
+        q = rvec_to_quaternion(res.rvecs[0])
         np.testing.assert_allclose(quaternion_to_matrix(q), R, atol=1e-9)
 
 
-def test_matrix_to_quaternion_all_branches():
-    rng = np.random.default_rng(1)
-    for _ in range(200):
-        q = rng.standard_normal(4)
-        q /= np.linalg.norm(q)
-        R = quaternion_to_matrix(q)
-        q2 = ad.matrix_to_quaternion(R)
-        np.testing.assert_allclose(quaternion_to_matrix(q2), R, atol=1e-9)
-        assert q2[3] >= 0.0
-    assert ad.rvec_to_quaternion([np.nan, 0, 0]) == (0.0, 0.0, 0.0, 1.0)
-
-
-def test_dictionary_lookup():
-    d = ad.get_dictionary('DICT_ARUCO_ORIGINAL')
-    assert d.markerSize == 5 and d.bytesList.shape[0] == 1024
-    assert ad.get_dictionary('aruco_original').markerSize == 5
-    assert ad.get_dictionary(16).bytesList.shape[0] == 1024
-    assert ad.get_dictionary(d) is d
-    assert ad.dictionary_name(16) == 'DICT_ARUCO_ORIGINAL'
-    assert ad.get_dictionary('DICT_4X4_50').markerSize == 4
-    with pytest.raises(ValueError, match='DICT_ARUCO_ORIGINAL'):
-        ad.get_dictionary('DICT_NOPE')
-    with pytest.raises(ValueError):
-        ad.get_dictionary(9999)
-    with pytest.raises(ValueError):
-        ad.generate_marker_image(d, 1024, 70)
+def test_detector_rejects_a_bad_marker_size():
     with pytest.raises(ValueError):
         ad.ArucoMarkerDetector(marker_size=0.0)
-    with pytest.raises(ValueError):
-        ad.detector_parameters('sharpest')
 
 
-def test_api_is_chosen_by_feature():
-    assert ad.has_detector_class() == hasattr(cv2.aruco, 'ArucoDetector')
+def test_detector_api_is_chosen_by_feature():
     det = ad.ArucoMarkerDetector()
-    assert (det._detector is not None) == ad.has_detector_class()
+    assert (det._detector is not None) == has_detector_class()
 
 
 def test_without_camera_matrix_poses_are_nan_and_drawing_works():
     img = np.full((400, 400), 128, np.uint8)
-    img[100:256, 100:256] = ad.generate_marker_image(16, 21, 140, 8)
+    img[100:256, 100:256] = generate_marker_image(16, 21, 140, 8)
     det = ad.ArucoMarkerDetector()
     res = det.detect(img)
     assert res.ids.tolist() == [21] and np.all(np.isnan(res.tvecs))
-    out = ad.draw_detections(img, res)
+    out = draw_detections(img, res)
     assert out.shape == (400, 400, 3)
     det.set_camera(PinholeCamera.spec(0.5).K)
     res = det.detect(cv2.cvtColor(img, cv2.COLOR_GRAY2BGR))
     assert np.all(np.isfinite(res.tvecs)) and res.tvecs[0, 2] > 0
-    out = ad.draw_detections(img, res, det.K, det.D, det.marker_size)
+    out = draw_detections(img, res, det.K, det.D, det.marker_size)
     assert out.shape == (400, 400, 3) and not np.array_equal(out[..., 0], out[..., 2])
-    empty = ad.draw_detections(np.full((50, 80, 3), 128, np.uint8),
-                               det.detect(np.full((50, 80), 128, np.uint8)))
+    empty = draw_detections(np.full((50, 80, 3), 128, np.uint8),
+                            det.detect(np.full((50, 80), 128, np.uint8)))
     assert empty.shape == (50, 80, 3)
     with pytest.raises(ValueError):
         det.detect(np.zeros((10, 10), np.float32))
@@ -243,7 +217,7 @@ def test_without_camera_matrix_poses_are_nan_and_drawing_works():
 def test_opencv_refinements_still_available(method):
     cam = PinholeCamera.spec(0.5)
     img = np.full((cam.height, cam.width), 255, np.uint8)  # white surround: no margin issue
-    img[100:240, 200:340] = ad.generate_marker_image(16, 20, 140, 0)
+    img[100:240, 200:340] = generate_marker_image(16, 20, 140, 0)
     det = ad.ArucoMarkerDetector(K=cam.K, corner_refinement=method, min_marker_distance_rate=0.05)
     assert 20 in det.detect(img).ids.tolist()
 

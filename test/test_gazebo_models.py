@@ -71,9 +71,9 @@ def test_local_image_helper_matches_the_detector_module():
     local = gm._draw_marker(23, 900, 50)
     assert _detect(local)[0] == [23]
     try:
-        from ar_markers_correction.vision.aruco_detection import generate_marker_image
+        from ar_markers_correction.vision.aruco_api import generate_marker_image
     except ImportError:
-        pytest.skip('ar_markers_correction.vision.aruco_detection not there')
+        pytest.skip('ar_markers_correction.vision.aruco_api not there')
     np.testing.assert_array_equal(local, generate_marker_image('DICT_ARUCO_ORIGINAL', 23, 900, 50))
 
 

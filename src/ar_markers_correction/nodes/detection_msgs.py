@@ -61,7 +61,7 @@ def markers_from_detections(result, header, marker_size=0.15, frame_id='', class
     -------
     MarkerArray (empty when nothing was detected)
     """
-    from ar_markers_correction.vision.aruco_detection import rvec_to_quaternion
+    from ar_markers_correction.vision.marker_pose import rvec_to_quaternion
     marker_cls, array_cls = classes or marker_array_classes()
     hdr = _Header(header.stamp, frame_id or header.frame_id)
     out = array_cls()

@@ -15,7 +15,7 @@ ROS Parameters (defaults in ``config/detector.yaml``)
     ``edges`` (edge-fitted and re-decoded corners, see aruco_detection) or OpenCV's
     ``none`` / ``subpix`` / ``contour`` / ``apriltag``.
 ~min_marker_distance_rate : float, 0.01
-    OpenCV's ``minMarkerDistanceRate`` (see aruco_detection.detector_parameters).
+    OpenCV's ``minMarkerDistanceRate`` (see aruco_api.detector_parameters).
 ~lazy : bool, True
     Subscribe to the image only while someone subscribes to ``~ar_markers`` or
     ``~debug_image`` (checked on every (un)subscription and every ``~poll_period`` s).
@@ -52,7 +52,8 @@ import rospy
 from sensor_msgs.msg import CameraInfo, Image
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ar_markers_correction.vision.aruco_detection import ArucoMarkerDetector, draw_detections
+from ar_markers_correction.vision.aruco_detection import ArucoMarkerDetector
+from ar_markers_correction.vision.drawing import draw_detections
 from ar_markers_correction.nodes.detection_msgs import markers_from_detections
 from ar_markers_correction.nodes.image_conversion import (ImageConversionError,
                                                           image_to_detector_input, numpy_to_image)

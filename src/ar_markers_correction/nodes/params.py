@@ -7,9 +7,9 @@ against ``config/*.yaml`` — both without importing a node. The EKF's filter op
 """
 from ar_markers_correction.core.corrector import DEFAULT_ACCEPTED_IDS
 from ar_markers_correction.core.options import OptionTable, option
-from ar_markers_correction.vision.aruco_detection import (CORNER_REFINEMENTS, DEFAULT_DICTIONARY,
-                                                          DEFAULT_MARKER_SIZE,
-                                                          DEFAULT_MIN_MARKER_DISTANCE_RATE)
+from ar_markers_correction.vision.aruco_api import (CORNER_REFINEMENTS, DEFAULT_DICTIONARY,
+                                                    DEFAULT_MARKER_SIZE,
+                                                    DEFAULT_MIN_MARKER_DISTANCE_RATE)
 
 EKF_NODE = OptionTable('turtlebotEKF node', [
     option('map_frame', 'map', 'frame of the estimate (REP 105 map)', group='frames'),

@@ -87,14 +87,14 @@ def _draw_marker(marker_id, pixels, border):
 def marker_image(marker_id, marker_px=MARKER_PIXELS, border_px=BORDER_PIXELS):
     """The texture of one tag: uint8 (marker_px + 2 border_px) square, 0 black, 255 white.
 
-    Uses :func:`ar_markers_correction.vision.aruco_detection.generate_marker_image` when that
+    Uses :func:`ar_markers_correction.vision.aruco_api.generate_marker_image` when that
     module is there, else a local equivalent.
     """
     marker_id = int(marker_id)
     if not 0 <= marker_id < 1024:
         raise ValueError('marker id %d: DICT_ARUCO_ORIGINAL has ids 0 .. 1023' % marker_id)
     try:
-        from ar_markers_correction.vision.aruco_detection import generate_marker_image
+        from ar_markers_correction.vision.aruco_api import generate_marker_image
     except ImportError:
         return _draw_marker(marker_id, marker_px, border_px)
     return generate_marker_image(DICTIONARY, marker_id, marker_px, border_px)

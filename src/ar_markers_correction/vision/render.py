@@ -14,7 +14,7 @@ tile's corners are put into the optical frame with :func:`sim.camera_geometry.op
 projected with ``K`` (zero distortion, the thesis' calibration), and the marker texture is drawn
 with ``cv2.warpPerspective`` through the homography from texture pixels to image pixels (pixel
 centres at integer coordinates, so texture pixel ``(-0.5, -0.5)`` is the tile's top-left
-corner). Each texture is generated with :func:`aruco_detection.generate_marker_image` at a
+corner). Each texture is generated with :func:`aruco_api.generate_marker_image` at a
 resolution near the marker's projected size (a power-of-two cell size from 2 to 64 px), so
 neither far nor close markers alias. Only the bounding box of each projected tile is warped.
 
@@ -39,8 +39,8 @@ import numpy as np
 
 from ar_markers_correction.sim.camera_geometry import camera_position, optical_positions
 from ar_markers_correction.sim.world import CameraModel
-from ar_markers_correction.vision.aruco_detection import (DEFAULT_DICTIONARY, DEFAULT_MARKER_SIZE,
-                                                          generate_marker_image, get_dictionary)
+from ar_markers_correction.vision.aruco_api import (DEFAULT_DICTIONARY, DEFAULT_MARKER_SIZE,
+                                                    generate_marker_image, get_dictionary)
 
 __all__ = ['SPEC_FX', 'SPEC_FY', 'SPEC_CX', 'SPEC_CY', 'SPEC_WIDTH', 'SPEC_HEIGHT',
            'BORDER_FRACTION', 'PinholeCamera', 'MarkerRenderer']
