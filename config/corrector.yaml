@@ -8,3 +8,7 @@ calibration_file: ''         # '' = the thesis' coefficients; launch passes conf
 correction_enabled: true     # false: bias surfaces off, deviation model kept
 tf_timeout: 0.2              # s to wait for camera_frame -> target_frame at a message's stamp
 reset_jump: 1.0              # s, a larger jump back in stamps is a restart
+plausible_range: 20.0        # m, a detection farther from the camera is implausible (refused, counted)
+max_markers_per_frame: 100   # markers of one MarkerArray corrected at most; the rest are cut and counted
+markers_rate_min: 0.0        # Hz, /diagnostics warns when the detections arrive slower (0 = off)
+max_clock_lead: 5.0          # s, a message stamped further ahead of the running clock is refused

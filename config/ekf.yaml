@@ -15,6 +15,9 @@ load_map: true                            # start from map_file when it exists
 smoother: false                           # record the run so that ~smooth can re-estimate it all
 smoother_period: 0.0                      # s between automatic smoothings (0 = on request only)
 smoother_key_spacing: 1.0                 # s, longest interval between two key poses of the smoother
+odom_rate_min: 10.0                       # Hz, /diagnostics warns when odom arrives slower (0 = off)
+markers_rate_min: 0.0                     # Hz, ... when correctedPosition arrives slower (0 = off)
+max_clock_lead: 5.0                       # s, a message stamped further ahead of the running clock is refused
 # -- EKF-SLAM
 initial_pose: [0.0, 0.0, 0.0]             # x (m), y (m), yaw (rad) of the start in the map frame
 initial_pose_sigma: [0.001, 0.001, 0.001] # std devs of the initial pose
@@ -55,3 +58,12 @@ lost_robot_inflation: 0.0                 # α: P_rr += α·P_rr when a whole fr
 lost_robot_min_markers: 2                 # ... for a frame of at least this many known landmarks
 lost_robot_max_tries: 5                   # ... inflations per frame at most
 lost_robot_max_sigma: [2.0, 1.0]          # m, rad: ... never beyond these σ of x/y and yaw
+# -- plausibility
+max_linear_speed: 1.4                     # m/s, |vx| or |vy| above this is refused (Kobuki 0.7 m/s x 2)
+max_angular_speed: 6.3                    # rad/s, |w| above this is refused (Kobuki 3.14 rad/s x 2)
+max_stamp_jump: 1.0                       # s, a stamp further ahead of the newest accepted one is refused ...
+future_confirmations: 2                   # ... unless this many consecutive messages continue from it (a real gap)
+max_frame_lead: 2.0                       # s, a marker frame further ahead of the newest odometry is refused
+max_marker_range: 20.0                    # m, a sighting farther from base_link is refused
+max_marker_sigma: 5.0                     # m, a sighting whose σ exceeds this is refused
+max_markers_per_frame: 100                # markers of one frame used at most; the rest are cut and counted

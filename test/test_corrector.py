@@ -59,8 +59,8 @@ def test_counters_per_reason():
     ]
     out = corr.process(dets)
     assert [m.id for m in out] == [16, 23]
-    assert corr.rejected == {'unknown_id': 2, 'non_finite': 2, 'behind_camera': 2,
-                             'out_of_range': 1}
+    assert corr.rejected == {'unknown_id': 2, 'non_finite': 2, 'implausible': 0,
+                             'behind_camera': 2, 'out_of_range': 1}
     assert set(corr.rejected) == set(REJECTION_REASONS)
     assert corr.accepted == 2
     corr.process(dets)
@@ -105,7 +105,7 @@ def test_corrected_z_behind_camera_is_rejected():
 
 
 def test_overflowing_correction_is_non_finite():
-    corr = MarkerCorrector(max_range_z=1e308)
+    corr = MarkerCorrector(max_range_z=1e308, plausible_range=1e308)
     assert corr.process([(16, 1e200, 0.0, 1e200)]) == []
     assert corr.rejected['non_finite'] == 1
 

@@ -5,7 +5,8 @@ from ar_markers_correction.core.outcomes import FrameResult, OdomResult, Status
 #: Every status and its text, as the pipeline's logs and /diagnostics counters read them.
 TEXTS = {'OK': 'ok', 'FIRST': 'first', 'RESET': 'reset', 'STALE': 'stale',
          'NON_FINITE': 'non_finite', 'QUEUED': 'queued', 'TOO_OLD': 'too_old',
-         'NO_ODOM': 'no_odom'}
+         'NO_ODOM': 'no_odom', 'IMPLAUSIBLE': 'implausible', 'ZERO_STAMP': 'zero_stamp',
+         'FUTURE': 'future'}
 
 
 def test_status_has_exactly_the_documented_members_and_texts():

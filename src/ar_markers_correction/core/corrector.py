@@ -17,6 +17,10 @@ this order, and each rejection is counted under its reason:
     id not in ``accepted_ids`` (the thesis' ``[16 ... 23]``).
 ``'non_finite'``
     x, y or z (measured or corrected) is NaN or infinite.
+``'implausible'``
+    the measured position is farther from the camera than ``plausible_range`` (20 m: an
+    ArUco marker of the thesis' size is not detected beyond ~10 m), so no calibration
+    surface is evaluated where it means nothing (x = 1e9 is not "behind the camera").
 ``'behind_camera'``
     measured z <= 0 or corrected z <= 0: no real detection is there, and the
     calibration surfaces mean nothing there.
@@ -51,14 +55,18 @@ from ar_markers_correction.core.calibration_model import CalibrationModel
 
 __all__ = ['MarkerCorrector', 'CorrectedMarker', 'rotate_deviation',
            'transform_marker',
-           'DEFAULT_ACCEPTED_IDS', 'DEFAULT_MAX_RANGE_Z', 'REJECTION_REASONS']
+           'DEFAULT_ACCEPTED_IDS', 'DEFAULT_MAX_RANGE_Z', 'DEFAULT_PLAUSIBLE_RANGE',
+           'REJECTION_REASONS']
 
 #: The thesis' accepted ArUco ids (``markersAcceptats``).
 DEFAULT_ACCEPTED_IDS = (16, 17, 18, 19, 20, 21, 22, 23)
 #: Largest accepted corrected z (m).
 DEFAULT_MAX_RANGE_Z = 4.5
+#: Largest plausible measured distance from the camera (m).
+DEFAULT_PLAUSIBLE_RANGE = 20.0
 #: Rejection reasons, in the order they are tested.
-REJECTION_REASONS = ('unknown_id', 'non_finite', 'behind_camera', 'out_of_range')
+REJECTION_REASONS = ('unknown_id', 'non_finite', 'implausible', 'behind_camera',
+                     'out_of_range')
 
 _CorrectedMarker = collections.namedtuple('CorrectedMarker', ['id', 'position', 'deviation'])
 
@@ -165,6 +173,8 @@ class MarkerCorrector(object):
         Marker ids to keep (default ``DEFAULT_ACCEPTED_IDS``, 16-23).
     max_range_z : float, optional
         Largest accepted corrected z (m, default 4.5).
+    plausible_range : float, optional
+        Largest plausible measured distance (m, default 20); farther is ``'implausible'``.
 
     Attributes
     ----------
@@ -175,7 +185,7 @@ class MarkerCorrector(object):
     """
 
     def __init__(self, model=None, accepted_ids=DEFAULT_ACCEPTED_IDS,
-                 max_range_z=DEFAULT_MAX_RANGE_Z):
+                 max_range_z=DEFAULT_MAX_RANGE_Z, plausible_range=DEFAULT_PLAUSIBLE_RANGE):
         self.model = CalibrationModel.thesis_default() if model is None else model
         if not isinstance(self.model, CalibrationModel):
             raise ValueError('MarkerCorrector: model must be a CalibrationModel, got %s'
@@ -191,6 +201,11 @@ class MarkerCorrector(object):
             raise ValueError('MarkerCorrector: max_range_z must be a finite number > 0 (m), '
                              'got %r' % (max_range_z,))
         self.max_range_z = float(max_range_z)
+        if (isinstance(plausible_range, bool) or not isinstance(plausible_range, numbers.Real)
+                or not plausible_range > 0 or not math.isfinite(plausible_range)):
+            raise ValueError('MarkerCorrector: plausible_range must be a finite number > 0 '
+                             '(m), got %r' % (plausible_range,))
+        self.plausible_range = float(plausible_range)
         self.reset_counters()
 
     def reset_counters(self):
@@ -220,6 +235,8 @@ class MarkerCorrector(object):
             return None, 'non_finite'
         if not np.all(np.isfinite(raw)):
             return None, 'non_finite'
+        if float(np.max(np.abs(raw))) > self.plausible_range:
+            return None, 'implausible'
         if raw[2] <= 0.0:
             return None, 'behind_camera'
         try:
@@ -235,6 +252,24 @@ class MarkerCorrector(object):
             return None, 'out_of_range'
         deviation = np.array(self.model.deviation(xc, zc), dtype=float)
         return CorrectedMarker(mid, position, deviation), None
+
+    def select(self, ids, limit):
+        """Indices of the detections (by their ``ids``) to correct in a frame: those with an
+        accepted id, the first ``limit`` of them; ``(indices, how many were cut)``. The
+        others are counted as ``'unknown_id'``. Cheap, so that a frame of thousands of
+        markers costs a bounded time."""
+        keep = []
+        for k, i in enumerate(ids):
+            try:
+                known = i in self.accepted_ids
+            except TypeError:
+                known = False
+            if known:
+                keep.append(k)
+            else:
+                self.rejected['unknown_id'] += 1
+        limit = max(0, int(limit))
+        return keep[:limit], max(0, len(keep) - limit)
 
     def process(self, detections):
         """Correct the detections of one image.

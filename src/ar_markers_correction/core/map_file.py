@@ -43,21 +43,60 @@ def save_map(path, entries, stamp=0.0, frame_id='map'):
         raise
 
 
-def load_map(path):
-    """``({id: (mean, cov, observations)}, frame_id)`` of a map file; MapFileError if bad."""
+#: Largest map file read (bytes): 10,000 landmarks take ~1 MB.
+MAX_MAP_BYTES = 16 * 1024 * 1024
+
+
+def _read_yaml(path):
+    """The YAML document of ``path`` (a mapping); MapFileError for anything else: unreadable,
+    larger than :data:`MAX_MAP_BYTES`, not UTF-8, not YAML, nested too deep, not a mapping."""
     try:
-        with open(path) as f:
-            data = yaml.safe_load(f) or {}
-    except (IOError, OSError, yaml.YAMLError) as err:
+        with open(path, 'rb') as f:
+            raw = f.read(MAX_MAP_BYTES + 1)
+    except (IOError, OSError) as err:
         raise MapFileError('%s: cannot read the map (%s)' % (path, err))
+    if len(raw) > MAX_MAP_BYTES:
+        raise MapFileError('%s: larger than %d bytes, not a map file' % (path, MAX_MAP_BYTES))
+    try:
+        text = raw.decode('utf-8')
+    except UnicodeDecodeError as err:
+        raise MapFileError('%s: not UTF-8 text (%s)' % (path, err))
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        raise MapFileError('%s: cannot read the map: not YAML (%s)'
+                           % (path, str(err).splitlines()[0]))
+    except (RecursionError, MemoryError) as err:
+        raise MapFileError('%s: cannot read the map: nested too deep or too large (%s)'
+                           % (path, type(err).__name__))
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise MapFileError('%s: the map must be a mapping {frame_id, stamp, landmarks}, got a '
+                           '%s' % (path, type(data).__name__))
+    return data
+
+
+def load_map(path):
+    """``({id: (mean, cov, observations)}, frame_id)`` of a map file; MapFileError (and
+    nothing else) for any content that is not a map."""
+    data = _read_yaml(path)
+    landmarks = data.get('landmarks') or []
+    if not isinstance(landmarks, list):
+        raise MapFileError('%s: landmarks must be a list, got a %s'
+                           % (path, type(landmarks).__name__))
     entries = {}
-    for k, e in enumerate(data.get('landmarks') or []):
+    for k, e in enumerate(landmarks):
         try:
+            if not isinstance(e, dict):
+                raise TypeError('a %s' % type(e).__name__)
             mid = int(e['id'])
             mean = np.array([float(e['x']), float(e['y'])])
             cov = np.array([float(v) for v in e['covariance']]).reshape(2, 2)
             n = int(e.get('observations', 0))
-        except (KeyError, TypeError, ValueError) as err:
+            if not (-2 ** 31 <= mid < 2 ** 31 and 0 <= n < 2 ** 32):
+                raise ValueError('id %d or observations %d out of range' % (mid, n))
+        except (KeyError, TypeError, ValueError, OverflowError) as err:
             raise MapFileError('%s: landmarks[%d] is not {id, x, y, covariance[4]} (%s)'
                                % (path, k, err))
         if not (np.all(np.isfinite(mean)) and np.all(np.isfinite(cov))
@@ -69,6 +108,7 @@ def load_map(path):
             raise MapFileError('%s: id %d appears twice' % (path, mid))
         entries[mid] = (mean, cov, n)
     stamp = data.get('stamp', 0.0)
-    if not isinstance(stamp, (int, float)) or not math.isfinite(stamp):
+    if isinstance(stamp, bool) or not isinstance(stamp, (int, float)) \
+            or not math.isfinite(stamp):
         raise MapFileError('%s: stamp %r is not a number' % (path, stamp))
     return entries, str(data.get('frame_id', 'map'))

@@ -50,6 +50,7 @@ import numbers
 
 import numpy as np
 
+from ar_markers_correction.core import plausibility
 from ar_markers_correction.core.options import OptionTable, option
 from ar_markers_correction.core.outcomes import Status
 from ar_markers_correction.filters.angles import wrap_angle
@@ -79,7 +80,9 @@ OPTIONS = OptionTable('noise injector', [
            group='noise injector'),
     option('start_at_first_odom', True,
            'start the noisy pose at the first /odom pose (0 on a Kobuki)', group='noise injector'),
-])
+] + list(plausibility.ODOM_OPTIONS))
+#: The defaults of the plausibility limits of :class:`NoisyOdometry`.
+LIMIT_DEFAULTS = plausibility.ODOM_OPTIONS.defaults()
 
 
 def _is_number(value):
@@ -317,31 +320,71 @@ class NoisyOdometry(object):
     * a stamp older than the last one by at most ``reset_jump`` seconds is an out-of-order
       message: dropped (``Status.STALE``); older by more is a restart (bag looped): the
       integration restarts (``Status.RESET``);
-    * non-finite input is dropped (``Status.NON_FINITE``);
+    * non-finite input is dropped (``Status.NON_FINITE``), and so is a non-finite pose on a
+      message that would become the origin (the first, or a restart, with
+      ``start_at_first_odom``): the next good message becomes it;
+    * implausible input is dropped (:mod:`plausibility`, ``limits``: a dict with the keys
+      of ``plausibility.ODOM_OPTIONS``, default :data:`LIMIT_DEFAULTS`): a twist beyond
+      ``max_linear_speed`` / ``max_angular_speed`` (``Status.IMPLAUSIBLE``), a zero stamp
+      after non-zero ones (``Status.ZERO_STAMP``, never a restart), a stamp more than
+      ``max_stamp_jump`` ahead unless ``future_confirmations`` messages continue from it
+      (``Status.FUTURE``); each refusal is counted in :attr:`refused` by status;
     * with ``start_at_first_odom`` the noisy pose starts at the pose of the first message
       (and of the first after a restart) instead of the origin: the published pose is
       ``origin ⊕ integrated`` and its covariance ``J P Jᵀ`` with ``J`` the rotation of the
       origin's yaw (the origin itself is known exactly).
 
     ``process(stamp, v, w, pose)`` returns ``(status, step, pose, covariance)`` with status
-    an :class:`outcomes.Status`: OK, RESET, STALE or NON_FINITE (then the other three are
-    None).
+    an :class:`outcomes.Status`: OK, RESET, or a refusal (STALE, NON_FINITE, IMPLAUSIBLE,
+    ZERO_STAMP, FUTURE: then the other three are None and nothing changed).
     """
 
     def __init__(self, sigma_v=DEFAULT_SIGMA_V, sigma_w=DEFAULT_SIGMA_W, seed=None,
-                 max_dt=DEFAULT_MAX_DT, reset_jump=1.0, start_at_first_odom=True):
+                 max_dt=DEFAULT_MAX_DT, reset_jump=1.0, start_at_first_odom=True, limits=None):
         self.injector = OdomNoiseInjector(sigma_v, sigma_w, seed, max_dt)
         self.reset_jump = float(reset_jump)
         self.start_at_first_odom = bool(start_at_first_odom)
+        lim = dict(LIMIT_DEFAULTS)
+        lim.update(limits or {})
+        self.limits = plausibility.OdometryLimits(lim)
+        self.stamps = plausibility.StampGuard(lim['max_stamp_jump'], lim['future_confirmations'])
+        self.refused = dict((s.value, 0) for s in (
+            Status.STALE, Status.NON_FINITE, Status.IMPLAUSIBLE, Status.ZERO_STAMP,
+            Status.FUTURE))
         self.origin = None
 
-    def process(self, stamp, v, w, pose=(0.0, 0.0, 0.0)):
+    def refusal(self, stamp, v, w, pose):
+        """The status refusing this message (not counted), or None: use it."""
+        try:
+            stamp, v, w = float(stamp), float(v), float(w)
+        except (TypeError, ValueError):
+            return Status.NON_FINITE
+        if not (math.isfinite(stamp) and math.isfinite(v) and math.isfinite(w)):
+            return Status.NON_FINITE
         last = self.injector.last_stamp
-        if last is not None and stamp < last and last - stamp <= self.reset_jump:
-            return Status.STALE, None, None, None
+        if not self.limits.twist_ok((v, 0.0, w)):
+            return Status.IMPLAUSIBLE
+        if plausibility.StampGuard.zero_after_nonzero(stamp, last):
+            return Status.ZERO_STAMP
+        restart = last is not None and last - stamp > self.reset_jump
+        if last is not None and stamp < last and not restart:
+            return Status.STALE
+        if (self.origin is None or restart) and self.start_at_first_odom \
+                and not plausibility.finite_pose(pose):
+            return Status.NON_FINITE
+        if not restart and self.stamps.check(stamp, last) is Status.FUTURE:
+            return Status.FUTURE
+        return None
+
+    def process(self, stamp, v, w, pose=(0.0, 0.0, 0.0)):
+        why = self.refusal(stamp, v, w, pose)
+        if why is not None:
+            self.refused[why.value] += 1
+            if why is Status.NON_FINITE:
+                self.injector.rejected_non_finite += 1
+            return why, None, None, None
+        self.stamps.accepted()
         step = self.injector.step(stamp, v, w)
-        if step is None:
-            return Status.NON_FINITE, None, None, None
         if self.origin is None or step.reset:
             self.origin = (np.array(pose, dtype=float) if self.start_at_first_odom
                            else np.zeros(3))

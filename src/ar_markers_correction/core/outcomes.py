@@ -17,6 +17,9 @@ class Status(str, enum.Enum):
     QUEUED = 'queued'          # a frame newer than the odometry: waits for it
     TOO_OLD = 'too_old'        # a frame older than the odometry history: dropped
     NO_ODOM = 'no_odom'        # a frame before any odometry: dropped
+    IMPLAUSIBLE = 'implausible'  # finite but beyond physical limits (core.plausibility)
+    ZERO_STAMP = 'zero_stamp'  # a zero stamp (ROS's "not set") after non-zero ones: dropped
+    FUTURE = 'future'          # stamped too far ahead of the newest accepted stamp: dropped
 
     def __str__(self):
         return self.value

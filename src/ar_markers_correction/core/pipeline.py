@@ -25,7 +25,7 @@ import numpy as np
 from ar_markers_correction.filters import TurtlebotEkfSlam, TurtlebotVelocityEkf, VelocityIntegrator
 from ar_markers_correction.filters.ekf import GATED
 from ar_markers_correction.core import (landmark_init, lost_robot, measurement_model,
-                                        motion_model, timeline)
+                                        motion_model, plausibility, timeline)
 from ar_markers_correction.core.history import HistoryRecorder, NoHistory
 from ar_markers_correction.core.landmark_map import LandmarkBook, initial_state, normalize_prior
 from ar_markers_correction.core.options import OptionTable, combine, option
@@ -52,13 +52,16 @@ SLAM_OPTIONS = OptionTable('EKF-SLAM', [
 
 #: Every option of the pipeline, grouped by component.
 OPTIONS = combine('EKF', SLAM_OPTIONS, motion_model.OPTIONS, measurement_model.OPTIONS,
-                  landmark_init.OPTIONS, timeline.OPTIONS, lost_robot.OPTIONS)
+                  landmark_init.OPTIONS, timeline.OPTIONS, lost_robot.OPTIONS,
+                  plausibility.ODOM_OPTIONS, plausibility.FRAME_OPTIONS)
 #: name → default of every option (the node reads each as a ROS parameter).
 DEFAULTS = OPTIONS.defaults()
 #: The pipeline's counters, in the order ``/diagnostics`` shows them.
 COUNTERS = ('odom', 'odom_stale', 'odom_non_finite', 'resets', 'frames', 'markers_stale',
             'markers_too_old', 'markers_unmatched', 'markers_non_finite', 'updates', 'gated',
-            'refused', 'landmarks_added', 'candidates_dropped', 'lost_robot_inflations')
+            'refused', 'landmarks_added', 'candidates_dropped', 'lost_robot_inflations',
+            'odom_implausible', 'odom_zero_stamp', 'odom_future', 'odom_bad_origin',
+            'markers_zero_stamp', 'markers_future', 'markers_implausible', 'markers_cut')
 
 
 def merge_params(params=None):
@@ -95,6 +98,10 @@ class EkfSlamPipeline(object):
         self.measurement = measurement_model.measurement_model(self.params)
         self.lost_robot = lost_robot.lost_robot_policy(self.params)
         self.initializer = landmark_init.LandmarkInitializer(self.params)
+        self.odom_limits = plausibility.OdometryLimits(self.params)
+        self.odom_stamps = plausibility.StampGuard(self.params['max_stamp_jump'],
+                                                   self.params['future_confirmations'])
+        self.sighting_limits = plausibility.SightingLimits(self.params)
         self._counters = OrderedDict((k, 0) for k in COUNTERS)
         self._start_pose = [float(v) for v in self.params['initial_pose']]
         self.prior_map = OrderedDict()
@@ -142,21 +149,26 @@ class EkfSlamPipeline(object):
         starts where the odometry starts. The pose afterwards refers to ``stamp +
         odom_delay`` (:meth:`odom_time`).
 
+        A message is refused (counted, nothing changed) when it is implausible
+        (:mod:`plausibility`): a twist beyond the robot's limits, a zero stamp after non-zero
+        ones, a stamp too far ahead, a non-finite pose on a message that would become the
+        origin (first, or a reset, with ``initial_pose_from_odom``).
+
         Returns
         -------
         outcomes.OdomResult
-            ``status`` (OK, FIRST, STALE, RESET or NON_FINITE) and ``applied``, the queued
-            marker frames this message released.
+            ``status`` (OK, FIRST, STALE, RESET, NON_FINITE, IMPLAUSIBLE, ZERO_STAMP or
+            FUTURE) and ``applied``, the queued marker frames this message released.
         """
         twist = self.motion.scaled(twist)
         if not (np.all(np.isfinite(twist)) and math.isfinite(stamp)):
             self._counters['odom_non_finite'] += 1
             return OdomResult(Status.NON_FINITE, ())
         stamp = stamp + self.motion.delay
-        status = self.timeline.odom_order(stamp)
-        if status is Status.STALE:
-            self._counters['odom_stale'] += 1
-            return OdomResult(Status.STALE, ())
+        status = self._odom_refusal(stamp, twist, pose)
+        if status is not None and not status.used:
+            return OdomResult(status, ())
+        self.odom_stamps.accepted()
         if status is Status.RESET:
             self.reset()
         self._counters['odom'] += 1
@@ -170,6 +182,29 @@ class EkfSlamPipeline(object):
             applied.append(FrameResult(frame[0], self._process_frame(*frame)))
             frame = self.timeline.next_due()
         return OdomResult(status or Status.OK, tuple(applied))
+
+    def _odom_refusal(self, stamp, twist, pose):
+        """The refusal status of an odometry message (counted), :attr:`Status.RESET`, or
+        None (use it)."""
+        why = None
+        last = self.timeline.t_odom
+        if not self.odom_limits.twist_ok(twist):
+            why = Status.IMPLAUSIBLE, 'odom_implausible'
+        elif plausibility.StampGuard.zero_after_nonzero(stamp - self.motion.delay, last):
+            why = Status.ZERO_STAMP, 'odom_zero_stamp'
+        else:
+            status = self.timeline.odom_order(stamp)
+            if status is Status.STALE:
+                why = Status.STALE, 'odom_stale'
+            elif status is None and self.odom_stamps.check(stamp, last) is Status.FUTURE:
+                why = Status.FUTURE, 'odom_future'
+            elif ((last is None or status is Status.RESET) and self.params['initial_pose_from_odom']
+                  and not plausibility.finite_pose(pose)):
+                why = Status.NON_FINITE, 'odom_bad_origin'
+            else:
+                return status
+        self._counters[why[1]] += 1
+        return why[0]
 
     def _start(self, stamp, twist, pose):
         """The first odometry message (of the run, or after a reset)."""
@@ -195,8 +230,15 @@ class EkfSlamPipeline(object):
         -------
         outcomes.FrameResult
             ``stamp`` and ``status``: OK, QUEUED (newer than the odometry: applied by the
-            :meth:`on_odom` that reaches it), STALE, TOO_OLD or NO_ODOM.
+            :meth:`on_odom` that reaches it), STALE, TOO_OLD, NO_ODOM, ZERO_STAMP (after
+            non-zero ones) or FUTURE (more than ``max_frame_lead`` ahead of the odometry).
+            Beyond ``max_markers_per_frame`` markers are cut (``markers_cut``).
         """
+        status = self._frame_refusal(stamp)
+        if status is not None:
+            return FrameResult(stamp, status)
+        markers, cut = plausibility.cap(markers, self.params['max_markers_per_frame'])
+        self._counters['markers_cut'] += cut
         status = self.timeline.admit_frame(stamp)
         if status is Status.STALE:
             self._counters['markers_stale'] += 1
@@ -206,6 +248,20 @@ class EkfSlamPipeline(object):
         elif status is Status.OK:
             status = self._process_frame(stamp, markers)
         return FrameResult(stamp, status)
+
+    def _frame_refusal(self, stamp):
+        """ZERO_STAMP, FUTURE (both counted) or None for a frame stamped ``stamp``."""
+        t_odom = self.timeline.t_odom
+        if not math.isfinite(stamp):
+            self._counters['markers_non_finite'] += 1
+            return Status.NON_FINITE
+        if plausibility.StampGuard.zero_after_nonzero(stamp, t_odom):
+            self._counters['markers_zero_stamp'] += 1
+            return Status.ZERO_STAMP
+        if t_odom is not None and stamp - t_odom > float(self.params['max_frame_lead']):
+            self._counters['markers_future'] += 1
+            return Status.FUTURE
+        return None
 
     def _process_frame(self, stamp, markers):
         if self.timeline.too_old(stamp):
@@ -224,13 +280,17 @@ class EkfSlamPipeline(object):
 
     def _sightings(self, markers):
         """``((ys, Rs, slots) of the known landmarks, [(id, y, R)] of the unknown ones,
-        [(id, y, R)] of all)``; non-finite markers are counted and left out."""
+        [(id, y, R)] of all)``; non-finite and implausible markers are counted and left
+        out."""
         ys, Rs, ss, fresh, sightings = [], [], [], [], []
         for mid, xy, cov in markers:
             xy = np.asarray(xy, dtype=float).reshape(2)
             cov = np.asarray(cov, dtype=float).reshape(2, 2)
             if not (np.all(np.isfinite(xy)) and np.all(np.isfinite(cov))):
                 self._counters['markers_non_finite'] += 1
+                continue
+            if not self.sighting_limits.ok(xy, cov):
+                self._counters['markers_implausible'] += 1
                 continue
             R = self.measurement(cov, xy)
             sightings.append((int(mid), xy, R))

@@ -77,7 +77,8 @@ class PipelineRunner(object):
         p.update(noise_params or {})
         self.noise_params = p
         self.noisy = NoisyOdometry(p['sigma_v'], p['sigma_w'], seed, p['max_dt'],
-                                   p['reset_jump'], p['start_at_first_odom']) if noise else None
+                                   p['reset_jump'], p['start_at_first_odom'],
+                                   limits=p) if noise else None
         self.ekf = EkfSlamPipeline(ekf_params, filter_classes, history=history)
 
     def odom(self, stamp, v, w, pose):

@@ -62,7 +62,7 @@ class OdomNoiseNode(object):
         self.seed = seed
         self.noisy = NoisyOdometry(self.cfg['sigma_v'], self.cfg['sigma_w'], seed,
                                    self.cfg['max_dt'], self.cfg['reset_jump'],
-                                   self.cfg['start_at_first_odom'])
+                                   self.cfg['start_at_first_odom'], limits=self.cfg)
         self.injector = self.noisy.injector
         self.drops = DropCounter('odomNoise')
         self.twist_cov = planar_covariance_6x6(

@@ -5,7 +5,7 @@ writes ``docs/parameters.md`` from these tables and ``test/test_options.py`` che
 against ``config/*.yaml`` — both without importing a node. The EKF's filter options are
 ``core.pipeline.OPTIONS``, the noise injector's ``core.odom_noise.OPTIONS``.
 """
-from ar_markers_correction.core.corrector import DEFAULT_ACCEPTED_IDS
+from ar_markers_correction.core.corrector import DEFAULT_ACCEPTED_IDS, DEFAULT_PLAUSIBLE_RANGE
 from ar_markers_correction.core.options import OptionTable, option
 from ar_markers_correction.vision.aruco_api import (CORNER_REFINEMENTS, DEFAULT_DICTIONARY,
                                                     DEFAULT_MARKER_SIZE,
@@ -32,12 +32,25 @@ EKF_NODE = OptionTable('turtlebotEKF node', [
            group='smoothing'),
     option('smoother_key_spacing', 1.0, 's, longest interval between two key poses of the smoother',
            group='smoothing'),
+    option('odom_rate_min', 10.0, 'Hz, /diagnostics warns when odom arrives slower (0 = off)',
+           group='input monitoring'),
+    option('markers_rate_min', 0.0,
+           'Hz, ... when correctedPosition arrives slower (0 = off: no marker in view is normal)',
+           group='input monitoring'),
+    option('max_clock_lead', 5.0,
+           's, a message stamped further ahead of the running clock is refused',
+           group='input monitoring'),
 ])
 
 #: The node's own options (frames); the injector's are ``core.odom_noise.OPTIONS``.
 ODOM_NOISE_NODE = OptionTable('odomNoise node', [
     option('frame_id', 'odom_noise', 'frame of /odomNoise', group='frames'),
     option('child_frame_id', 'base_link', 'child frame of /odomNoise', group='frames'),
+    option('odom_rate_min', 10.0, 'Hz, /diagnostics warns when /odom arrives slower (0 = off)',
+           group='input monitoring'),
+    option('max_clock_lead', 5.0,
+           's, a message stamped further ahead of the running clock is refused',
+           group='input monitoring'),
 ])
 
 CORRECTOR = OptionTable('corrector', [
@@ -56,6 +69,18 @@ CORRECTOR = OptionTable('corrector', [
     option('tf_timeout', 0.2, 's to wait for camera_frame → target_frame at a message\'s stamp',
            group='corrector'),
     option('reset_jump', 1.0, 's, a larger jump back in stamps is a restart', group='corrector'),
+    option('plausible_range', DEFAULT_PLAUSIBLE_RANGE,
+           'm, a detection farther from the camera is implausible (refused, counted)',
+           group='plausibility'),
+    option('max_markers_per_frame', 100,
+           'markers of one MarkerArray corrected at most; the rest are cut and counted',
+           group='plausibility'),
+    option('markers_rate_min', 0.0,
+           'Hz, /diagnostics warns when the detections arrive slower (0 = off)',
+           group='input monitoring'),
+    option('max_clock_lead', 5.0,
+           's, a message stamped further ahead of the running clock is refused',
+           group='input monitoring'),
 ])
 
 DETECTOR = OptionTable('detector', [
