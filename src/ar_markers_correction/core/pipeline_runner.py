@@ -61,17 +61,22 @@ class PipelineRunner(object):
         False: the EKF reads the odometry itself (corrector.launch ``noise:=false``).
     history : bool
         The EKF records its inputs for :meth:`pipeline.EkfSlamPipeline.smooth`.
+    max_markers_per_frame, plausible_range : the corrector node's parameters.
     """
 
     def __init__(self, seed=1, ekf_params=None, noise_params=None, correction=True,
                  calibration_file='', accepted_ids=None, max_range=4.5, mount_args=None,
-                 noise=True, filter_classes=None, history=False):
+                 noise=True, filter_classes=None, history=False, max_markers_per_frame=100,
+                 plausible_range=20.0):
         model = (CalibrationModel.from_yaml(calibration_file) if calibration_file
                  else CalibrationModel.thesis_default())
         if not correction:
             model = CalibrationModel.identity(model.polyX_dev, model.polyZ_dev, model.sigma_y,
                                               model.sigma_floor)
-        self.corrector = MarkerCorrector(model, accepted_ids or DEFAULT_ACCEPTED_IDS, max_range)
+        self.corrector = MarkerCorrector(model, accepted_ids or DEFAULT_ACCEPTED_IDS, max_range,
+                                         plausible_range)
+        self.max_markers = int(max_markers_per_frame)
+        self.markers_cut = 0
         self.R, self.t = mount_transform(mount_args)
         p = dict(NOISE_DEFAULTS)
         p.update(noise_params or {})
@@ -98,10 +103,15 @@ class PipelineRunner(object):
         return noisy, self.ekf.on_odom(stamp, [noisy[2], 0.0, noisy[3]], noisy[0])
 
     def correct(self, detections):
-        """Corrected markers of one image in base_link: list of CorrectedMarker."""
+        """Corrected markers of one image in base_link: list of CorrectedMarker (at most
+        ``max_markers_per_frame`` of the accepted ids, the rest counted in
+        :attr:`markers_cut`)."""
+        detections = list(detections)
+        keep, cut = self.corrector.select([d[0] for d in detections], self.max_markers)
+        self.markers_cut += cut
         out = []
-        for det in detections:
-            accepted = self.corrector.process([det])
+        for k in keep:
+            accepted = self.corrector.process([detections[k]])
             if accepted:
                 out.append(transform_marker(accepted[0], self.R, self.t)[0])
         return out
