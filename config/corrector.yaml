@@ -12,3 +12,4 @@ plausible_range: 20.0        # m, a detection farther from the camera is implaus
 max_markers_per_frame: 100   # markers of one MarkerArray corrected at most; the rest are cut and counted
 markers_rate_min: 0.0        # Hz, /diagnostics warns when the detections arrive slower (0 = off)
 max_clock_lead: 5.0          # s, a message stamped further ahead of the running clock is refused
+max_stamp_delay: 2.0         # s, /diagnostics reports stamps further behind the clock (not refused)

@@ -18,6 +18,7 @@ smoother_key_spacing: 1.0                 # s, longest interval between two key 
 odom_rate_min: 10.0                       # Hz, /diagnostics warns when odom arrives slower (0 = off)
 markers_rate_min: 0.0                     # Hz, ... when correctedPosition arrives slower (0 = off)
 max_clock_lead: 5.0                       # s, a message stamped further ahead of the running clock is refused
+max_stamp_delay: 2.0                      # s, /diagnostics reports stamps further behind the clock (not refused)
 # -- EKF-SLAM
 initial_pose: [0.0, 0.0, 0.0]             # x (m), y (m), yaw (rad) of the start in the map frame
 initial_pose_sigma: [0.001, 0.001, 0.001] # std devs of the initial pose

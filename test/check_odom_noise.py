@@ -14,7 +14,9 @@ varying twist, never more than WINDOW of them unanswered (so no queue can overfl
 * the pose covariance: symmetric, non-zero, growing, and equal to the checker's own
   first-order propagation of diag(σv², σw²) (the formula documented in odom_noise.py);
 * reproducibility: ``OdomNoiseInjector`` with the same seed gives the same noisy values;
-* a NaN twist and an out-of-order stamp are dropped and the node stays alive.
+* a NaN twist and an out-of-order stamp are dropped and the node stays alive;
+* while every message is refused (a twist of 1e9 m/s) the /odom input's /diagnostics status
+  is ERROR naming the reason, and the next good messages are used again (status OK).
 """
 import math
 import sys
@@ -26,6 +28,7 @@ import numpy as np
 import rosnode
 import rospy
 import rostest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
 
 from ar_markers_correction.core.odom_noise import OdomNoiseInjector
@@ -240,6 +243,37 @@ class TestOdomNoiseNode(unittest.TestCase):
         self.assertTrue(all(math.isfinite(v) for v in vals))
         self.assertTrue(rosnode.rosnode_ping(NODE, max_count=1, verbose=False),
                         '%s does not answer a ping' % NODE)
+
+    def test_refusing_every_message_is_an_error_and_does_not_latch(self):
+        statuses = []
+        name = NODE[1:] + ': /odom input'
+
+        def on_diag(msg):
+            with self.lock:
+                statuses.extend((time.time(), s) for s in msg.status if s.name == name)
+        sub = rospy.Subscriber('/diagnostics', DiagnosticArray, on_diag, queue_size=100)
+
+        def level_since(t0, level):
+            with self.lock:
+                return [s for t, s in statuses if t > t0 and s.level == level]
+        t0, k = time.time(), 0
+        while not level_since(t0, DiagnosticStatus.ERROR) and time.time() - t0 < 10.0:
+            self.pub.publish(odom(5000.0 + DT * k, 1e9, 0.0))      # beyond the Kobuki's limits
+            k += 1
+            time.sleep(0.02)
+        errors = level_since(t0, DiagnosticStatus.ERROR)
+        self.assertTrue(errors, 'no ERROR on /diagnostics while every message is refused')
+        self.assertIn('refusing every message', errors[0].message)
+        self.assertIn('implausible', errors[0].message)
+        n0, t1 = self._count(), time.time()
+        while not level_since(t1 + 1.2, DiagnosticStatus.OK) and time.time() - t1 < 10.0:
+            self.pub.publish(odom(5000.0 + DT * k, 0.2, 0.1))
+            k += 1
+            time.sleep(0.02)
+        self.assertTrue(level_since(t1 + 1.2, DiagnosticStatus.OK),
+                        'the input status does not return to OK on good data')
+        self.assertGreater(self._count() - n0, 20, 'the good messages after it are not used')
+        sub.unregister()
 
 
 if __name__ == '__main__':

@@ -21,6 +21,15 @@ ROS Parameters (defaults in ``config/corrector.yaml``)
     callback) until a lookup succeeds again.
 ~reset_jump : float, 1.0
     A stamp jump backwards larger than this (s) is a restart (bag looped): say so, go on.
+~plausible_range : float, 20.0
+    A detection farther from the camera (m) is ``implausible``: refused, counted.
+~max_markers_per_frame : int, 100
+    Markers of accepted ids corrected per MarkerArray at most; the rest are cut and counted
+    (``markers_cut``), so that a huge array costs a bounded time.
+~markers_rate_min, ~max_clock_lead, ~max_stamp_delay : float, 0.0, 5.0, 2.0
+    Input monitoring (``input_monitor``): the rate below which /diagnostics warns (Hz, 0 =
+    off), the lead (s) of a stamp over the running clock beyond which a frame is refused,
+    the delay (s) behind the clock beyond which /diagnostics reports the stamps.
 
 Subscribers
 -----------
@@ -31,12 +40,14 @@ Publishers
 ----------
 /diagnostics (diagnostic_msgs/DiagnosticArray), 1 Hz
     Its counters: accepted, rejected by reason, dropped by reason;
-    WARN while something is being dropped.
+    WARN while something is being dropped. The input (``input_monitor``): ERROR while every
+    frame is refused, WARN on refusals; its rate and stamp delay.
 /correctedPosition (ar_markers_correction/PointArray)
     Accepted markers in ``~target_frame``: corrected position and per-axis standard
     deviation (the covariance diag(σ²) rotated by the mount rotation, see
     ``corrector.rotate_deviation``). Published for every non-empty input frame (empty when
-    nothing was accepted), as in the thesis.
+    nothing was accepted), as in the thesis. The points' ``header.seq`` numbers the non-empty
+    frames published (1, 2, ...), so that the EKF sees the frames lost on the way.
 """
 
 import numpy as np
@@ -50,6 +61,7 @@ from ar_markers_correction.core.calibration_model import CalibrationModel
 from ar_markers_correction.core.corrector import (MarkerCorrector, REJECTION_REASONS,
                                                   transform_marker)
 from ar_markers_correction.nodes import params
+from ar_markers_correction.nodes.input_monitor import InputMonitor
 from ar_markers_correction.nodes.ros_util import Diagnostics, DropCounter, get_params
 from ar_markers_correction.core.transforms import quaternion_to_matrix
 
@@ -61,6 +73,7 @@ REASON_TEXT = {
     'non_finite': 'marker position is NaN or infinite',
     'behind_camera': 'marker behind the camera (z <= 0)',
     'out_of_range': 'marker farther than ~max_range',
+    'implausible': 'marker farther from the camera than ~plausible_range',
 }
 
 
@@ -81,11 +94,13 @@ class CorrectorNode(object):
         self.cfg = get_params(DEFAULTS)
         self.model = load_model(self.cfg)
         self.corrector = MarkerCorrector(self.model, self.cfg['accepted_ids'],
-                                         float(self.cfg['max_range']))
+                                         float(self.cfg['max_range']),
+                                         float(self.cfg['plausible_range']))
         self.drops = DropCounter('ar_marker_corrector')
         self.reported = dict(self.corrector.rejected)
         self.last_stamp = None
         self.published = 0
+        self.published_points = 0     # non-empty frames published: the points' header.seq
         self.tf_ok = True
         self.tf_buffer = tf2_ros.Buffer(rospy.Duration(120.0))
         self.tf_listener = tf2_ros.TransformListener(self.tf_buffer)
@@ -94,6 +109,8 @@ class CorrectorNode(object):
             [('frames published', self.published), ('markers accepted', self.corrector.accepted)]
             + [('rejected ' + k, n) for k, n in sorted(self.corrector.rejected.items())]),
             self.drops)
+        self.monitor = InputMonitor([('/ar_detector/ar_markers', self.cfg['markers_rate_min'])],
+                                    self.cfg['max_clock_lead'], self.cfg['max_stamp_delay'])
         self.sub = rospy.Subscriber('/ar_detector/ar_markers', MarkerArray, self.on_markers,
                                     queue_size=100)
         rospy.loginfo('ar_marker_corrector: ids %s, range <= %.2f m, %s -> %s, correction %s (%s)',
@@ -132,6 +149,10 @@ class CorrectorNode(object):
             return
         stamp = msg.markers[0].header.stamp
         t = stamp.to_sec()
+        if self.monitor.receive('/ar_detector/ar_markers', msg, stamp):
+            self.drops.count('future_of_clock', 'MarkerArray at %.3f s is ahead of the clock by '
+                             'more than ~max_clock_lead: dropped' % t)
+            return
         if self.last_stamp is not None and t < self.last_stamp:
             if self.last_stamp - t > self.cfg['reset_jump']:
                 rospy.logwarn('ar_marker_corrector: stamps jumped back %.1f s (bag restarted?): '
@@ -139,12 +160,24 @@ class CorrectorNode(object):
             else:
                 self.drops.count('stale', 'MarkerArray at %.3f s is older than one already '
                                  'processed (%.3f s): dropped' % (t, self.last_stamp))
+                self.monitor.refuse('/ar_detector/ar_markers', 'stale')
                 return
         self.last_stamp = t
+        self._correct(msg)
+
+    def _correct(self, msg):
+        """Correct, move and publish the markers of one frame (at most
+        ``~max_markers_per_frame`` of the accepted ids)."""
         out = PointArray()
         transforms = {}
         lost_tf = False
-        for m in msg.markers:
+        keep, cut = self.corrector.select([m.id for m in msg.markers],
+                                          self.cfg['max_markers_per_frame'])
+        if cut:
+            self.drops.count('markers_cut', '%d markers beyond ~max_markers_per_frame cut from '
+                             'a frame' % cut)
+            self.drops.counts['markers_cut'] += cut - 1
+        for m in (msg.markers[k] for k in keep):
             p = m.pose.position
             accepted = self.corrector.process([(m.id, p.x, p.y, p.z)])
             if not accepted:
@@ -161,9 +194,15 @@ class CorrectorNode(object):
             out.points.append(self._to_msg(moved, m.header.stamp))
         self._report_rejections()
         if lost_tf and not out.points:
+            self.monitor.refuse('/ar_detector/ar_markers', 'no_transform')
             return   # the frame waited for tf in vain: counted, nothing to publish
+        if out.points:
+            self.published_points += 1
+            for bp in out.points:
+                bp.position.header.seq = bp.deviation.header.seq = self.published_points
         self.pub.publish(out)
         self.published += 1
+        self.monitor.use('/ar_detector/ar_markers')
 
     def _to_msg(self, marker, stamp):
         bp = BetterPoints()

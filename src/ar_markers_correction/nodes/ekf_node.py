@@ -52,7 +52,9 @@ Publishers
 ----------
 /diagnostics (diagnostic_msgs/DiagnosticArray), 1 Hz
     Its counters: the filter's counters (updates, gated, ...), landmarks, dropped by reason;
-    WARN while something is being dropped.
+    WARN while something is being dropped. Per input (``input_monitor``): ERROR while every
+    message is refused, WARN on refusals, sequence gaps (lost messages) and a rate below
+    ``~odom_rate_min`` / ``~markers_rate_min``; its rate and stamp delay.
 ~pose (nav_msgs/Odometry)
     Robot pose in ``~map_frame`` with its covariance (x, y, yaw filled; z, roll, pitch
     fixed by the planar model: 1e-9) and the filtered twist with its covariance. Stamped
@@ -97,6 +99,7 @@ from ar_markers_correction.nodes.messages import (landmark_array, landmark_marke
                                                   map_msg, markers_from_points, path_msg,
                                                   pose_msg, smoothed_map_msg)
 from ar_markers_correction.nodes import params
+from ar_markers_correction.nodes.input_monitor import InputMonitor
 from ar_markers_correction.nodes.ros_util import Diagnostics, DropCounter, get_params
 
 NODE_OPTIONS = params.EKF_NODE
@@ -107,6 +110,8 @@ COUNTER_TEXT = {
     'refused': 'marker update refused by the filter (non-finite result)',
     'markers_non_finite': 'marker with non-finite values dropped',
     'markers_unmatched': 'marker frame dropped: no odometry reached its stamp in time',
+    'markers_implausible': 'marker with an implausible range or sigma dropped',
+    'markers_cut': 'markers beyond max_markers_per_frame cut from a frame',
 }
 #: Log line of each dropping status (``%s``: what was dropped).
 STATUS_TEXT = {
@@ -114,6 +119,9 @@ STATUS_TEXT = {
     Status.NON_FINITE: 'dropped %s: non-finite values',
     Status.TOO_OLD: 'dropped %s: older than the last odometry by more than max_marker_age',
     Status.NO_ODOM: 'dropped %s: no odometry received yet',
+    Status.IMPLAUSIBLE: 'dropped %s: twist beyond max_linear_speed / max_angular_speed',
+    Status.ZERO_STAMP: 'dropped %s: zero stamp after non-zero ones',
+    Status.FUTURE: 'dropped %s: stamp too far ahead of the newest accepted one',
 }
 FILTER_CLASS_NAMES = ('TurtlebotVelocityEkf', 'VelocityIntegrator', 'TurtlebotEkfSlam')
 
@@ -168,6 +176,9 @@ class EkfSlamNode(object):
         self.reported = self.filter.counters()
         self._advertise()
         self.diagnostics = Diagnostics('turtlebotEKF', self._counters, self.drops)
+        self.monitor = InputMonitor([('odom', self.cfg['odom_rate_min']),
+                                     ('correctedPosition', self.cfg['markers_rate_min'])],
+                                    self.cfg['max_clock_lead'], self.cfg['max_stamp_delay'])
         self.sub_odom = rospy.Subscriber('odom', Odometry, self.on_odom, queue_size=100)
         self.sub_markers = rospy.Subscriber('correctedPosition', PointArray, self.on_markers,
                                             queue_size=20)
@@ -213,10 +224,13 @@ class EkfSlamNode(object):
     def on_odom(self, msg):
         t = msg.header.stamp.to_sec()
         tw = msg.twist.twist
+        if self.monitor.receive('odom', msg, msg.header.stamp, msg.header.seq):
+            return
         with self.lock:
             result = self.filter.on_odom(t, [tw.linear.x, tw.linear.y, tw.angular.z],
                                          odometry_pose(msg))
             self._report(result.status, 'odometry at %.3f s' % t)
+            self._monitored('odom', result.status)
             if not result.status.used:
                 return
             self.last_odom = msg
@@ -236,6 +250,8 @@ class EkfSlamNode(object):
             self.drops.count('empty_frame', 'empty PointArray (no stamp, nothing to do)', 'info')
             return
         stamp = msg.points[0].position.header.stamp
+        if self.monitor.receive('correctedPosition', msg, stamp, msg.points[0].position.header.seq):
+            return
         markers, wrong = markers_from_points(msg, self.cfg['base_frame'])
         for mid, frame in wrong:
             self.drops.count('wrong_frame', 'marker %d in frame %r, expected %r'
@@ -243,9 +259,17 @@ class EkfSlamNode(object):
         with self.lock:
             result = self.filter.on_markers(stamp.to_sec(), markers)
             self._report(result.status, 'marker frame at %.3f s' % stamp.to_sec())
+            self._monitored('correctedPosition', result.status)
             if result.status is Status.OK:
                 self._publish_map(stamp)
                 self._publish_pose(self._pose_stamp(stamp))
+
+    def _monitored(self, topic, status):
+        """Tell the input monitor whether the filter used the message."""
+        if status.used or status is Status.QUEUED:
+            self.monitor.use(topic)
+        else:
+            self.monitor.refuse(topic, status.value)
 
     def _pose_stamp(self, frame_stamp):
         """Stamp of the pose after a frame: the newest odometry's (or the frame's when it is

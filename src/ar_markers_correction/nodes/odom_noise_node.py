@@ -28,7 +28,9 @@ Publishers
 ----------
 /diagnostics (diagnostic_msgs/DiagnosticArray), 1 Hz
     Its counters: messages, resets, capped steps, seed, dropped by reason;
-    WARN while something is being dropped.
+    WARN while something is being dropped. The /odom input (``input_monitor``): ERROR while
+    every message is refused, WARN on refusals, sequence gaps (lost messages) and a rate
+    below ``~odom_rate_min``; its rate and stamp delay.
 /odomNoise (nav_msgs/Odometry)
     The noisy twist (covariance diag(σv², -, -, -, -, σw²)) and the pose integrated from it,
     with the covariance propagated from the injected noise, in ``~frame_id``.
@@ -45,10 +47,19 @@ from ar_markers_correction.core.outcomes import Status
 from ar_markers_correction.nodes.ros_util import Diagnostics, DropCounter, get_params
 from ar_markers_correction.core.transforms import planar_covariance_6x6, quaternion_to_yaw
 from ar_markers_correction.nodes import params
+from ar_markers_correction.nodes.input_monitor import InputMonitor
 from ar_markers_correction.nodes.messages import noisy_odometry_msg
 
 OPTIONS = params.ODOM_NOISE_NODE
 DEFAULTS = combine('odomNoise', injector_options, OPTIONS).defaults()
+#: Why a message was dropped (``%s``: the last accepted stamp).
+DROP_TEXT = {
+    Status.STALE: 'older than the last one (%s s)',
+    Status.NON_FINITE: 'non-finite twist or stamp, or a non-finite pose as the origin (%s)',
+    Status.IMPLAUSIBLE: 'twist beyond max_linear_speed / max_angular_speed (%s)',
+    Status.ZERO_STAMP: 'zero stamp after non-zero ones (last %s s)',
+    Status.FUTURE: 'stamp too far ahead of the last one (%s s)',
+}
 
 
 class OdomNoiseNode(object):
@@ -71,26 +82,28 @@ class OdomNoiseNode(object):
         self.diagnostics = Diagnostics('odomNoise', lambda: {
             'messages': self.injector.steps, 'resets': self.injector.resets,
             'capped steps': self.injector.capped, 'seed': self.seed}, self.drops)
+        self.monitor = InputMonitor([('/odom', self.cfg['odom_rate_min'])],
+                                    self.cfg['max_clock_lead'], self.cfg['max_stamp_delay'])
         self.sub = rospy.Subscriber('/odom', Odometry, self.on_odom, queue_size=100)
         rospy.loginfo('odomNoise: sigma_v %.3f m/s, sigma_w %.3f rad/s, seed %d',
                       self.cfg['sigma_v'], self.cfg['sigma_w'], seed)
 
     def on_odom(self, msg):
         t = msg.header.stamp.to_sec()
+        if self.monitor.receive('/odom', msg, msg.header.stamp, msg.header.seq):
+            return
         q = msg.pose.pose.orientation
         last = self.noisy.injector.last_stamp
         status, step, pose, cov = self.noisy.process(
             t, msg.twist.twist.linear.x, msg.twist.twist.angular.z,
             (msg.pose.pose.position.x, msg.pose.pose.position.y,
              quaternion_to_yaw((q.x, q.y, q.z, q.w))))
-        if status is Status.STALE:
-            self.drops.count('stale', '/odom at %.3f s older than the last one (%.3f s): '
-                             'dropped' % (t, last))
+        if status not in (Status.OK, Status.RESET):
+            self.monitor.refuse('/odom', status.value)
+            self.drops.count(status.value, '/odom at %.3f s: %s: dropped'
+                             % (t, DROP_TEXT[status] % last))
             return
-        if status is Status.NON_FINITE:
-            self.drops.count('non_finite', '/odom at %.3f s has a non-finite twist or stamp: '
-                             'dropped' % t)
-            return
+        self.monitor.use('/odom')
         if status is Status.RESET:
             rospy.logwarn('odomNoise: stamps jumped back %.1f s (bag restarted?): integration '
                           'restarted at the pose of this message', last - t)

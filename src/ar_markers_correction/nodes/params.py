@@ -40,6 +40,9 @@ EKF_NODE = OptionTable('turtlebotEKF node', [
     option('max_clock_lead', 5.0,
            's, a message stamped further ahead of the running clock is refused',
            group='input monitoring'),
+    option('max_stamp_delay', 2.0,
+           's, /diagnostics reports stamps further behind the clock (not refused)',
+           group='input monitoring'),
 ])
 
 #: The node's own options (frames); the injector's are ``core.odom_noise.OPTIONS``.
@@ -50,6 +53,9 @@ ODOM_NOISE_NODE = OptionTable('odomNoise node', [
            group='input monitoring'),
     option('max_clock_lead', 5.0,
            's, a message stamped further ahead of the running clock is refused',
+           group='input monitoring'),
+    option('max_stamp_delay', 2.0,
+           's, /diagnostics reports stamps further behind the clock (not refused)',
            group='input monitoring'),
 ])
 
@@ -80,6 +86,9 @@ CORRECTOR = OptionTable('corrector', [
            group='input monitoring'),
     option('max_clock_lead', 5.0,
            's, a message stamped further ahead of the running clock is refused',
+           group='input monitoring'),
+    option('max_stamp_delay', 2.0,
+           's, /diagnostics reports stamps further behind the clock (not refused)',
            group='input monitoring'),
 ])
 
