@@ -11,5 +11,5 @@ reset_jump: 1.0              # s, a larger jump back in stamps is a restart
 plausible_range: 20.0        # m, a detection farther from the camera is implausible (refused, counted)
 max_markers_per_frame: 100   # markers of one MarkerArray corrected at most; the rest are cut and counted
 markers_rate_min: 0.0        # Hz, /diagnostics warns when the detections arrive slower (0 = off)
-max_clock_lead: 5.0          # s, a message stamped further ahead of the running clock is refused
+max_clock_lead: 5.0          # s, a message stamped further ahead of the wall clock is refused (not with sim time)
 max_stamp_delay: 2.0         # s, /diagnostics reports stamps further behind the clock (not refused)

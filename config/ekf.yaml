@@ -17,7 +17,7 @@ smoother_period: 0.0                      # s between automatic smoothings (0 = 
 smoother_key_spacing: 1.0                 # s, longest interval between two key poses of the smoother
 odom_rate_min: 10.0                       # Hz, /diagnostics warns when odom arrives slower (0 = off)
 markers_rate_min: 0.0                     # Hz, ... when correctedPosition arrives slower (0 = off)
-max_clock_lead: 5.0                       # s, a message stamped further ahead of the running clock is refused
+max_clock_lead: 5.0                       # s, a message stamped further ahead of the wall clock is refused (not with sim time)
 max_stamp_delay: 2.0                      # s, /diagnostics reports stamps further behind the clock (not refused)
 # -- EKF-SLAM
 initial_pose: [0.0, 0.0, 0.0]             # x (m), y (m), yaw (rad) of the start in the map frame

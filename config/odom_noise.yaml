@@ -8,7 +8,7 @@ child_frame_id: base_link
 reset_jump: 1.0        # s, a larger jump back in stamps restarts the integration
 start_at_first_odom: true   # start the noisy pose at the first /odom pose (0 on a Kobuki)
 odom_rate_min: 10.0    # Hz, /diagnostics warns when /odom arrives slower (0 = off)
-max_clock_lead: 5.0    # s, a message stamped further ahead of the running clock is refused
+max_clock_lead: 5.0    # s, a message stamped further ahead of the wall clock is refused (not with sim time)
 max_stamp_delay: 2.0   # s, /diagnostics reports stamps further behind the clock (not refused)
 # plausibility of /odom (the EKF has the same limits)
 max_linear_speed: 1.4  # m/s, |v| above this is refused (Kobuki 0.7 m/s x 2)

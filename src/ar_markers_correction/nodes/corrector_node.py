@@ -28,7 +28,7 @@ ROS Parameters (defaults in ``config/corrector.yaml``)
     (``markers_cut``), so that a huge array costs a bounded time.
 ~markers_rate_min, ~max_clock_lead, ~max_stamp_delay : float, 0.0, 5.0, 2.0
     Input monitoring (``input_monitor``): the rate below which /diagnostics warns (Hz, 0 =
-    off), the lead (s) of a stamp over the running clock beyond which a frame is refused,
+    off), the lead (s) of a stamp over the wall clock beyond which a frame is refused,
     the delay (s) behind the clock beyond which /diagnostics reports the stamps.
 
 Subscribers

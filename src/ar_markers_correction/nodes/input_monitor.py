@@ -12,8 +12,12 @@ publishes, once per period, through a ``diagnostic_updater.Updater`` (statuses n
   stamp is ahead by more than ``max_clock_lead`` or behind by more than ``max_stamp_delay``).
 
 A node calls :meth:`InputMonitor.receive` first in its callback (True: refuse the message,
-its stamp is too far ahead of the running clock) and then :meth:`InputMonitor.use` or
-:meth:`InputMonitor.refuse`.
+its stamp is too far ahead of the wall clock) and then :meth:`InputMonitor.use` or
+:meth:`InputMonitor.refuse`. Under ``/use_sim_time`` the stamps are not refused against the
+clock (only reported): a node's view of ``/clock`` lags behind the messages when the node is
+busy (a bag replayed at 5x on a loaded machine: 1,829 of 7,083 odometry messages were ahead
+of the EKF's clock by more than 5 s), and the core's own checks against the newest accepted
+stamps (:mod:`core.plausibility`) hold there.
 """
 import diagnostic_updater
 import rospy
@@ -71,8 +75,9 @@ class InputMonitor(object):
         tasks[0].tick(stamp)
         for task in tasks[1:]:
             task.tick()
+        now = rospy.get_time() if rospy.rostime.is_wallclock() else 0.0
         return self.health[topic].receive(stamp.to_sec(), int(seq or 0), publisher_of(msg),
-                                          rospy.get_time()) is not None
+                                          now) is not None
 
     def use(self, topic):
         self.health[topic].use()
