@@ -12,7 +12,11 @@ mount in tf. The checker
    computation of the SPEC formulas (poly23 correction, poly2 std devs, rotation of
    ``diag(σ²)`` by the mount, translation) — the Figure 9.7 vector to 1e-9 m;
 4. checks the gates (unknown ids, out of range, NaN, behind the camera) inside frames that
-   also hold valid markers, and that the node is still alive.
+   also hold valid markers, and that the node is still alive;
+5. sends a frame of 10,000 markers (cut to ``~max_markers_per_frame`` = 100), a detection at
+   x = 1e9 (implausible), a frame stamped 1e6 s ahead of the clock (refused), each followed by
+   a good frame that must come out right; the non-empty outputs are numbered 1, 2, ... in
+   their points' ``header.seq``.
 
 Everything here is computed from the SPEC's numbers; nothing is imported from the package
 but its messages.
@@ -287,9 +291,35 @@ class TestCorrectorNode(unittest.TestCase):
         got = np.array([out.points[0].position.point.x, out.points[0].position.point.y,
                         out.points[0].position.point.z])
         np.testing.assert_allclose(got, expected(FIG_9_7_RAW)[0], rtol=0, atol=1e-9)
+        self._check_bad_frames()
         with self.lock:
             errors = [entry.msg for entry in self.logs if entry.level >= Log.ERROR]
+            seqs = [out.points[0].position.header.seq for _, out in self.outputs if out.points]
         self.assertEqual(errors, [], 'the node logged errors')
+        self.assertEqual(seqs, list(range(1, len(seqs) + 1)), 'points header.seq')
+
+    def _check_bad_frames(self):
+        stamp = self._send([(16, FIG_9_7_RAW)] * 10000)
+        out = self._output_at(stamp, timeout=30.0)
+        self.assertEqual(len(out.points), 100, 'the frame is not cut to max_markers_per_frame')
+        n_before = len(self.outputs)
+        self._send([(16, (1e9, 0.0, 1.0))])
+        self._wait(lambda: len(self.outputs) > n_before, 5.0, 'the output of the x = 1e9 frame')
+        with self.lock:
+            self.assertEqual(self.outputs[n_before][1].points, [], 'x = 1e9 accepted')
+        msg = MarkerArray()
+        msg.markers = [marker(16, FIG_9_7_RAW, rospy.Time.now() + rospy.Duration(1e6))]
+        self.pub.publish(msg)
+        for _ in range(2):   # the next good frames are used: no refusal latches
+            stamp = self._send([(16, FIG_9_7_RAW)])
+            out = self._output_at(stamp)
+            got = np.array([out.points[0].position.point.x, out.points[0].position.point.y,
+                            out.points[0].position.point.z])
+            np.testing.assert_allclose(got, expected(FIG_9_7_RAW)[0], rtol=0, atol=1e-9)
+        with self.lock:
+            future = [o for _, o in self.outputs if o.points and
+                      o.points[0].position.header.stamp.to_sec() > time.time() + 1e5]
+        self.assertEqual(future, [], 'the frame 1e6 s ahead of the clock was published')
 
 
 if __name__ == '__main__':
