@@ -207,8 +207,8 @@ def final_error(runner, truth):
 
 
 def measure_table(names=TABLE):
-    """Rows ``(name, refused, counted (text), error clean (m), error attacked (m),
-    seconds)``."""
+    """Rows ``(name, |final pose − clean final pose| (m, rad), counted (text), error clean
+    (m), error attacked (m), seconds)``."""
     world, events, truth = seeded_events()
     clean = run(world, events)
     base = counters(clean)
@@ -223,22 +223,21 @@ def measure_table(names=TABLE):
             make, counts = ATTACKS[name]
             attacked = run(world, events, {i: make(Context(events, i))})
         got = counters(attacked)
-        same = np.allclose(attacked.ekf.pose()[0], clean.ekf.pose()[0], atol=1e-6, rtol=0)
+        diff = float(np.max(np.abs(attacked.ekf.pose()[0] - clean.ekf.pose()[0])))
         counted = ', '.join('%s +%d' % (k, got[k] - base[k]) for k in counts)
-        rows.append((name, same and got['odom'] == base['odom'], counted,
+        rows.append((name, diff, counted,
                      final_error(clean, truth)[0], final_error(attacked, truth)[0],
                      time.time() - t0))
     return rows
 
 
 def main():
-    print('| one message | refused (state as the clean run) | counted | final error clean / '
-          'attacked (m) | s |')
+    print('| one message | counted | final pose - clean run\'s | final error clean / attacked '
+          '(m) | s |')
     print('|---|---|---|---|---|')
     names = TABLE + tuple(n for n in ATTACKS if n not in TABLE) if '--all' in sys.argv else TABLE
-    for name, refused, counted, e0, e1, dt in measure_table(names):
-        print('| %s | %s | %s | %.4f / %.4f | %.1f |' % (name, 'yes' if refused else 'NO', counted,
-                                                         e0, e1, dt))
+    for name, diff, counted, e0, e1, dt in measure_table(names):
+        print('| %s | %s | %.1e | %.4f / %.4f | %.1f |' % (name, counted, diff, e0, e1, dt))
 
 
 if __name__ == '__main__':
