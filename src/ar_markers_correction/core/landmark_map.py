@@ -18,10 +18,11 @@ def normalize_prior(landmarks):
         for mid, (m, c, n) in landmarks.items())
 
 
-def initial_state(pose, pose_cov, prior):
+def initial_state(pose, pose_cov, prior, joint=None):
     """``(x0, P0)`` of the SLAM filter: the robot at ``pose`` (3,) with ``pose_cov`` (3, 3)
-    and the landmarks of ``prior`` (see :func:`normalize_prior`) with their own covariances,
-    uncorrelated with each other and with the robot."""
+    and the landmarks of ``prior`` (see :func:`normalize_prior`), uncorrelated with the robot;
+    among themselves with the ``joint`` covariance (2n, 2n) when given, else each with its own
+    covariance and uncorrelated."""
     x0 = np.concatenate([pose] + [np.asarray(m, dtype=float) for m, _, _ in prior.values()])
     blocks = [pose_cov] + [np.asarray(c, dtype=float) for _, c, _ in prior.values()]
     P0 = np.zeros((len(x0), len(x0)))
@@ -29,6 +30,8 @@ def initial_state(pose, pose_cov, prior):
     for b in blocks:
         P0[i:i + len(b), i:i + len(b)] = b
         i += len(b)
+    if joint is not None:
+        P0[3:, 3:] = joint
     return x0, P0
 
 

@@ -24,8 +24,8 @@ import numpy as np
 
 from ar_markers_correction.filters import TurtlebotEkfSlam, TurtlebotVelocityEkf, VelocityIntegrator
 from ar_markers_correction.filters.ekf import GATED
-from ar_markers_correction.core import (landmark_init, lost_robot, measurement_model,
-                                        motion_model, timeline)
+from ar_markers_correction.core import (landmark_init, localization, lost_robot,
+                                        measurement_model, motion_model, timeline)
 from ar_markers_correction.core.history import HistoryRecorder, NoHistory
 from ar_markers_correction.core.landmark_map import LandmarkBook, initial_state, normalize_prior
 from ar_markers_correction.core.options import OptionTable, combine, option
@@ -52,13 +52,15 @@ SLAM_OPTIONS = OptionTable('EKF-SLAM', [
 
 #: Every option of the pipeline, grouped by component.
 OPTIONS = combine('EKF', SLAM_OPTIONS, motion_model.OPTIONS, measurement_model.OPTIONS,
-                  landmark_init.OPTIONS, timeline.OPTIONS, lost_robot.OPTIONS)
+                  landmark_init.OPTIONS, timeline.OPTIONS, lost_robot.OPTIONS,
+                  localization.OPTIONS)
 #: name → default of every option (the node reads each as a ROS parameter).
 DEFAULTS = OPTIONS.defaults()
 #: The pipeline's counters, in the order ``/diagnostics`` shows them.
 COUNTERS = ('odom', 'odom_stale', 'odom_non_finite', 'resets', 'frames', 'markers_stale',
             'markers_too_old', 'markers_unmatched', 'markers_non_finite', 'updates', 'gated',
-            'refused', 'landmarks_added', 'candidates_dropped', 'lost_robot_inflations')
+            'refused', 'landmarks_added', 'candidates_dropped', 'lost_robot_inflations'
+            ) + localization.COUNTERS
 
 
 def merge_params(params=None):
@@ -98,6 +100,9 @@ class EkfSlamPipeline(object):
         self._counters = OrderedDict((k, 0) for k in COUNTERS)
         self._start_pose = [float(v) for v in self.params['initial_pose']]
         self.prior_map = OrderedDict()
+        self.prior_joint = None       # (2n, 2n) joint covariance of the prior map, or None
+        self.localizer = None         # mode localization: a localization.MapLocalizer
+        self._pending_pose = None     # a set_pose before the first odometry
         self.reset(count=False)
 
     # -- state ---------------------------------------------------------------------------
@@ -107,12 +112,17 @@ class EkfSlamPipeline(object):
         self.motion.reset()
         self.timeline.reset()
         self.initializer.reset()
+        if count:
+            self._counters['resets'] += 1
         x0 = np.asarray(self._start_pose, dtype=float)
         P0 = np.diag(np.asarray(p['initial_pose_sigma'], dtype=float) ** 2)
+        if p['mode'] == 'localization':
+            self._reset_localizer(x0, P0)
+            return
         if self.prior_map:
             # a map from an earlier session: the robot somewhere near its initial pose
             P0 = np.diag(np.asarray(p['relocalization_sigma'], dtype=float) ** 2)
-            x0, P0 = initial_state(x0, P0, self.prior_map)
+            x0, P0 = initial_state(x0, P0, self.prior_map, self.prior_joint)
         self.slam = self._slam_cls(x0.copy(), P0)
         self.recorder.restart(x0[:3], P0[:3, :3], OrderedDict(
             (int(i), (m, c)) for i, (m, c, _) in self.prior_map.items()))
@@ -121,17 +131,61 @@ class EkfSlamPipeline(object):
         if hasattr(self.slam, 'first_estimate_jacobians'):
             self.slam.first_estimate_jacobians = bool(p['first_estimate_jacobians'])
         self.book = LandmarkBook(self.prior_map)
-        if count:
-            self._counters['resets'] += 1
 
-    def set_prior_map(self, landmarks):
+    def _reset_localizer(self, x0, P0):
+        """``mode: localization``: the map fixed, the robot lost (or tentative at ``x0``)."""
+        self.slam = None
+        self.book = LandmarkBook(self.prior_map)
+        self.localizer = localization.MapLocalizer(
+            self.params, localization.considered_map(self.prior_map, self.prior_joint),
+            self._counters)
+        if self.params['localization_start'] == 'initial_pose':
+            self.localizer.set_pose(x0, P0)
+
+    def set_prior_map(self, landmarks, joint=None):
         """Start from a map saved by an earlier session (``{id: (mean (2,), cov (2, 2),
-        observations)}``, see :mod:`map_file`): the filter restarts (now, and at every later
-        reset) with these landmarks, uncorrelated, and the robot's initial pose uncertain by
-        ``relocalization_sigma``, so the first sightings of known markers pull the pose onto
-        the map (χ² gate permitting). Call it before the first message."""
+        observations)}``, see :mod:`map_file`; ``joint``: their joint covariance (2n, 2n) in
+        that order, or None for uncorrelated landmarks). Call it before the first message.
+
+        ``mode: slam``: the filter restarts (now, and at every later reset) with these
+        landmarks and the robot's initial pose uncertain by ``relocalization_sigma``, so the
+        first sightings of known markers pull the pose onto the map (χ² gate permitting).
+        ``mode: localization``: the map of the :class:`localization.MapLocalizer`."""
         self.prior_map = normalize_prior(landmarks)
+        self.prior_joint = None
+        if joint is not None:
+            joint = np.asarray(joint, dtype=float)
+            if joint.shape != (2 * len(self.prior_map),) * 2:
+                raise ValueError('joint covariance of shape %s for %d landmarks'
+                                 % (joint.shape, len(self.prior_map)))
+            self.prior_joint = 0.5 * (joint + joint.T)
         self.reset(count=False)
+
+    def set_pose(self, pose, cov):
+        """The robot is at ``pose`` (3,) with covariance ``cov`` (3, 3) now (at
+        :meth:`pose_time`; before any odometry: where the odometry will start): ``/initialpose``.
+        The map is kept; in SLAM the robot's correlations with it are dropped (the pose comes
+        from outside), in localization mode the pose is tentative until the map confirms it."""
+        pose = np.asarray(pose, dtype=float).reshape(3)
+        cov = np.asarray(cov, dtype=float).reshape(3, 3)
+        if not (np.all(np.isfinite(pose)) and np.all(np.isfinite(cov))
+                and np.all(np.linalg.eigvalsh(0.5 * (cov + cov.T)) > 0.0)):
+            raise ValueError('set_pose: a finite pose and a positive definite covariance '
+                             'are needed')
+        cov = 0.5 * (cov + cov.T)
+        if self.timeline.t_odom is None:
+            self._pending_pose = (pose, cov)
+            return
+        self._step(self.timeline.t_integrated, ())     # the filter up to now, no sighting
+        if self.localizer is not None:
+            self.localizer.set_pose(pose, cov, 'pose set from outside')
+            return
+        x, P = self.slam.get_x(), self.slam.get_P()
+        x[:3] = pose
+        P[:3, :] = 0.0
+        P[:, :3] = 0.0
+        P[:3, :3] = cov
+        self.slam.x, self.slam.P = x, P
 
     # -- odometry ------------------------------------------------------------------------
     def on_odom(self, stamp, twist, pose=None):
@@ -178,6 +232,9 @@ class EkfSlamPipeline(object):
             self.reset(count=False)
         self.motion.start(twist)
         self.timeline.start(stamp)
+        if self._pending_pose is not None:
+            pending, self._pending_pose = self._pending_pose, None
+            self.set_pose(*pending)
 
     # -- markers -------------------------------------------------------------------------
     def on_markers(self, stamp, markers):
@@ -212,20 +269,29 @@ class EkfSlamPipeline(object):
             self._counters['markers_too_old'] += 1
             return Status.TOO_OLD
         self._counters['frames'] += 1
+        self._step(stamp, markers)
+        return Status.OK
+
+    def _step(self, stamp, markers):
+        """Predict the filter to ``stamp`` and update it with ``markers``."""
         inc = self.timeline.increment_to(stamp)
-        self.slam.prediction(0.0, inc.get_x(), inc.get_P())
         known, fresh, sightings = self._sightings(markers)
-        inflation = self._update(*known)
+        if self.localizer is not None:
+            self._count(self.localizer.on_frame(stamp, inc.get_x(), inc.get_P(), known))
+            for mid, xy, R in fresh:
+                self._unmapped(stamp, mid, xy, R)
+            return
+        self.slam.prediction(0.0, inc.get_x(), inc.get_P())
+        inflation = self._update(known)
         for mid, xy, R in fresh:
             self._candidate(stamp, mid, xy, R)
         self._counters['candidates_dropped'] += self.initializer.forget(stamp)
         self.recorder.add_frame(stamp, sightings, self.slam.get_x()[:3], inflation)
-        return Status.OK
 
     def _sightings(self, markers):
-        """``((ys, Rs, slots) of the known landmarks, [(id, y, R)] of the unknown ones,
-        [(id, y, R)] of all)``; non-finite markers are counted and left out."""
-        ys, Rs, ss, fresh, sightings = [], [], [], [], []
+        """``([(id, y, R)] of the known landmarks, ... of the unknown ones, ... of all)``;
+        non-finite markers are counted and left out."""
+        known, fresh, sightings = [], [], []
         for mid, xy, cov in markers:
             xy = np.asarray(xy, dtype=float).reshape(2)
             cov = np.asarray(cov, dtype=float).reshape(2, 2)
@@ -234,31 +300,47 @@ class EkfSlamPipeline(object):
                 continue
             R = self.measurement(cov, xy)
             sightings.append((int(mid), xy, R))
-            if int(mid) in self.book:
-                ys.append(xy)
-                Rs.append(R)
-                ss.append(self.book.slot(int(mid)))
-            else:
-                fresh.append((int(mid), xy, R))
-        return (ys, Rs, ss), fresh, sightings
+            known_map = self.book if self.localizer is None else self.localizer.map
+            (known if int(mid) in known_map else fresh).append((int(mid), xy, R))
+        return known, fresh, sightings
 
-    def _update(self, ys, Rs, ss):
-        """The gated batch update with the known landmarks; returns the covariance the
-        lost-robot policy added to the robot block (3, 3)."""
-        if not ys:
+    def _update(self, known):
+        """The gated batch update with the known landmarks ``[(id, y, R)]``; returns the
+        covariance the lost-robot policy added to the robot block (3, 3)."""
+        if not known:
             return np.zeros((3, 3))
+        ys, Rs = [y for _, y, _ in known], [R for _, _, R in known]
+        ss = [self.book.slot(mid) for mid, _, _ in known]
         decisions = self.slam.update_batch(ys, Rs, ss)
         decisions, inflation, tries = self.lost_robot.retry(self.slam, ys, Rs, ss, decisions)
         self._counters['lost_robot_inflations'] += tries
-        for s, d in zip(ss, decisions):
+        for s, d in zip(ss, self._count(decisions)):
+            if d.accepted:
+                self.book.observations[s] += 1
+        return inflation
+
+    def _count(self, decisions):
+        """Count the gate decisions (updates, gated, refused); returns them."""
+        for d in decisions:
             if d.accepted:
                 self._counters['updates'] += 1
-                self.book.observations[s] += 1
             elif getattr(d, 'reason', GATED) == GATED:
                 self._counters['gated'] += 1
             else:
                 self._counters['refused'] += 1
-        return inflation
+        return decisions
+
+    def _unmapped(self, stamp, mid, xy, R):
+        """Localization mode: an id not in the map is ignored (counted), or added as a fixed
+        landmark once its sightings agree (``localization_add_landmarks``)."""
+        pose = self.localizer.robot()
+        if not self.params['localization_add_landmarks'] or pose is None:
+            self.localizer.counters['unmapped_ignored'] += 1
+            return
+        if self.initializer.offer(stamp, mid, se2_transform_point(pose[0], xy)) \
+                and self.localizer.add_landmark(mid, xy, R):
+            self.initializer.accept(mid)
+            self._counters['landmarks_added'] += 1
 
     def _candidate(self, stamp, mid, xy, R):
         """A sighting of an unmapped id: added by state augmentation once its sightings
@@ -311,18 +393,35 @@ class EkfSlamPipeline(object):
 
         Returns
         -------
-        (array (3,), array (3, 3))
+        (array (3,), array (3, 3)) or None
             ``[x, y, yaw]`` in the map frame and its covariance (the increment's covariance
-            propagated through the composition Jacobians).
+            propagated through the composition Jacobians); None in localization mode while
+            the robot is not localized (:meth:`localized`).
         """
-        x = self.slam.get_x()
-        P = self.slam.get_P()
+        robot = self._robot()
+        if robot is None:
+            return None
+        x, P = robot
         inc = self.timeline.integrator.get_x()
         Pinc = self.timeline.integrator.get_P()
-        ja, jb = se2_compose_jacobians(x[:3], inc)
-        pose = se2_compose(x[:3], inc)
-        cov = ja.dot(P[:3, :3]).dot(ja.T) + jb.dot(Pinc).dot(jb.T)
+        ja, jb = se2_compose_jacobians(x, inc)
+        pose = se2_compose(x, inc)
+        cov = ja.dot(P).dot(ja.T) + jb.dot(Pinc).dot(jb.T)
         return pose, 0.5 * (cov + cov.T)
+
+    def _robot(self):
+        """The filter's robot pose and covariance at its last step, or None (lost)."""
+        if self.localizer is not None:
+            return self.localizer.robot()
+        return self.slam.get_x()[:3], self.slam.get_P()[:3, :3]
+
+    def localized(self):
+        """``(bool, reason)``: whether :meth:`pose` has a pose, and what it rests on or why
+        there is none (always True in SLAM mode)."""
+        if self.localizer is None:
+            return True, 'slam'
+        return self.localizer.localized(), '%s: %s' % (self.localizer.state,
+                                                       self.localizer.reason())
 
     def odom_time(self):
         """Time (s) the last odometry message refers to (its stamp + ``odom_delay``), or None
@@ -340,16 +439,28 @@ class EkfSlamPipeline(object):
 
     def landmarks(self):
         """``OrderedDict`` id → (mean (2,), covariance (2, 2)) of the mapped landmarks."""
+        if self.localizer is not None:
+            cmap = self.localizer.map
+            return OrderedDict((mid, (cmap.mean(mid).copy(), cmap.marginal(mid)))
+                               for mid in cmap.ids)
         return self.book.entries(self.slam.get_x(), self.slam.get_P())
 
     def landmark_count(self):
-        return len(self.book)
+        return len(self.book) if self.localizer is None else len(self.localizer.map)
 
     def map_entries(self):
         """``{id: (mean, cov, observations)}`` of the current map (what :meth:`set_prior_map`
-        takes back)."""
-        return OrderedDict((mid, (m, c, self.book.observations[s])) for s, (mid, (m, c))
-                           in enumerate(self.landmarks().items()))
+        takes back; in localization mode the observations are the saved map's)."""
+        seen = dict(zip(self.book.ids, self.book.observations))
+        return OrderedDict((mid, (m, c, seen.get(mid, 1)))
+                           for mid, (m, c) in self.landmarks().items())
+
+    def map_joint_covariance(self):
+        """The joint covariance (2n, 2n) of the landmarks of :meth:`map_entries`, in their
+        order (what a SLAM restart needs so as to lose no correlation)."""
+        if self.localizer is not None:
+            return self.localizer.map.C.copy()
+        return self.slam.get_P()[3:, 3:]
 
     def counters(self):
         """``OrderedDict`` of every counter (a copy; names in :data:`COUNTERS`)."""
