@@ -3,9 +3,10 @@ import math
 
 import numpy as np
 import pytest
+import yaml
 
 from ar_markers_correction.core.pipeline import EkfSlamPipeline
-from ar_markers_correction.core.map_file import MapFileError, load_map, save_map
+from ar_markers_correction.core.map_file import MapFileError, load_map, load_saved_map, save_map
 from test_ekf_pipeline import LANDMARKS, run_pipeline, start_params, synthetic_run
 
 
@@ -64,3 +65,127 @@ def test_a_restart_on_the_saved_map_relocalises_and_adds_nothing(tmp_path):
     # and a reset (bag restarted) starts again from the saved map, not from nothing
     second.reset()
     assert sorted(second.landmarks()) == sorted(LANDMARKS)
+
+
+# -- the joint covariance ------------------------------------------------------------------
+def _correlated(seed=0, n=3):
+    """``(entries, joint)`` of ``n`` landmarks with a random, strongly correlated joint
+    covariance (a common offset: what a SLAM map's landmarks share with the start pose)."""
+    rng = np.random.RandomState(seed)
+    A = rng.standard_normal((2 * n, 2 * n)) * 0.05
+    common = np.tile(np.eye(2), (n, 1))
+    joint = A.dot(A.T) + 0.04 * common.dot(common.T)
+    entries = dict((16 + k, (rng.uniform(-3, 3, 2), joint[2 * k:2 * k + 2, 2 * k:2 * k + 2].copy(),
+                             k + 1)) for k in range(n))
+    return entries, joint
+
+
+def test_the_joint_covariance_round_trips_exactly(tmp_path):
+    entries, joint = _correlated()
+    path = str(tmp_path / 'map.yaml')
+    save_map(path, entries, stamp=3.25, frame_id='room', joint=joint)
+    saved = load_saved_map(path)
+    assert list(saved.entries) == list(entries)      # the order the joint refers to
+    np.testing.assert_array_equal(saved.joint, joint)
+    assert saved.frame_id == 'room' and saved.stamp == 3.25
+    # the off-diagonal blocks are not zero: correlations were kept, not just the marginals
+    assert np.min(np.abs(saved.joint[0:2, 2:4])) > 1e-3
+    assert load_map(path)[1] == 'room'                  # the old signature still works
+
+
+def test_an_old_file_without_joint_loads_block_diagonal(tmp_path):
+    path = tmp_path / 'old.yaml'
+    path.write_text('frame_id: map\nstamp: 1.0\nlandmarks:\n'
+                    '- {id: 16, x: 1.0, y: 2.0, covariance: [0.01, 0.002, 0.002, 0.02], '
+                    'observations: 7}\n'
+                    '- {id: 21, x: -0.5, y: 3.0, covariance: [0.03, 0.0, 0.0, 0.04]}\n')
+    saved = load_saved_map(str(path))
+    expected = np.zeros((4, 4))
+    expected[:2, :2] = [[0.01, 0.002], [0.002, 0.02]]
+    expected[2:, 2:] = [[0.03, 0.0], [0.0, 0.04]]
+    np.testing.assert_array_equal(saved.joint, expected)
+    assert saved.entries[21][2] == 0
+    entries, frame = load_map(str(path))
+    assert sorted(entries) == [16, 21] and frame == 'map'
+
+
+def _write_with_joint(tmp_path, joint_rows):
+    entries, joint = _correlated(n=2)
+    path = str(tmp_path / 'map.yaml')
+    save_map(path, entries, joint=joint)
+    with open(path) as f:
+        data = yaml.safe_load(f)
+    data['joint_covariance'] = joint_rows(np.array(data['joint_covariance']))
+    with open(path, 'w') as f:
+        yaml.safe_dump(data, f)
+    return path
+
+
+def _asymmetric(J):
+    J[0, 3] += 0.01
+    return J.tolist()
+
+
+def _indefinite(J):
+    J[0:2, 2:4] = J[2:4, 0:2] = 10.0     # far beyond sqrt(var_i var_j)
+    return J.tolist()
+
+
+def _other_block(J):
+    J[2, 2] *= 2.0
+    return J.tolist()
+
+
+def _nan(J):
+    J[1, 2] = J[2, 1] = float('nan')
+    return J.tolist()
+
+
+@pytest.mark.parametrize('change, what', [
+    (lambda J: J[:3, :3].tolist(), 'shape'),
+    (lambda J: J[:, :3].tolist(), 'shape'),
+    (lambda J: [[1.0, 'a', 0, 0]] * 4, 'list of rows of numbers'),
+    (lambda J: 5, 'list of rows of numbers'),
+    (_nan, 'non-finite'),
+    (_asymmetric, 'not symmetric'),
+    (_indefinite, 'positive semi-definite'),
+    (_other_block, 'diagonal block 1'),
+])
+def test_a_bad_joint_covariance_is_a_clear_error(tmp_path, change, what):
+    path = _write_with_joint(tmp_path, change)
+    with pytest.raises(MapFileError, match=what):
+        load_saved_map(path)
+    with pytest.raises(MapFileError, match='joint_covariance'):
+        load_map(path)
+
+
+def test_save_map_refuses_a_joint_that_does_not_fit_the_entries(tmp_path):
+    entries, joint = _correlated(n=2)
+    with pytest.raises(ValueError, match='shape'):
+        save_map(str(tmp_path / 'm.yaml'), entries, joint=joint[:3, :3])
+    assert not (tmp_path / 'm.yaml').exists()
+
+
+def test_a_slam_restart_on_the_saved_map_has_the_saved_joint_covariance(tmp_path):
+    t, truth, twists, frames = synthetic_run(seed=11, duration=40.0)
+    first = EkfSlamPipeline(start_params(truth))
+    run_pipeline(first, t, twists, frames)
+    joint = first.map_joint_covariance()
+    # what makes the joint worth saving: the landmarks are correlated after SLAM
+    sd = np.sqrt(np.diag(joint))
+    corr = joint / np.outer(sd, sd)
+    assert np.max(np.abs(corr - np.diag(np.diag(corr)))) > 0.3
+    path = str(tmp_path / 'map.yaml')
+    save_map(path, first.map_entries(), stamp=first.odom_time(), joint=joint)
+    saved = load_saved_map(path)
+    second = EkfSlamPipeline({'initial_pose': [float(v) for v in truth[0]]})
+    second.set_prior_map(saved.entries, saved.joint)
+    assert list(second.map_entries()) == list(first.map_entries())
+    np.testing.assert_array_equal(second.map_joint_covariance(), joint)
+    # the correlations survive a reset too (the prior map is kept with its joint)
+    second.reset()
+    np.testing.assert_array_equal(second.map_joint_covariance(), joint)
+    # an old-style restart (no joint) would have dropped them: the test can fail
+    third = EkfSlamPipeline()
+    third.set_prior_map(saved.entries)
+    assert np.max(np.abs(third.map_joint_covariance() - joint)) > 1e-4

@@ -10,7 +10,14 @@ Format::
     stamp: 1600000075.1          # s, the filter step the map is from
     landmarks:
     - {id: 16, x: 1.0, y: 2.0, covariance: [cxx, cxy, cyx, cyy], observations: 42}
+    joint_covariance:            # optional: 2n rows of 2n, landmarks in the order above
+    - [cxx, cxy, ...]
+
+``joint_covariance`` is the landmarks' joint covariance (what SLAM knows of their
+correlations; its 2 × 2 diagonal blocks are the ``covariance`` entries). A file without it
+(written before it existed, or by hand) reads as block diagonal: uncorrelated landmarks.
 """
+import collections
 import math
 import os
 import tempfile
@@ -19,16 +26,37 @@ import numpy as np
 import yaml
 
 
+#: Relative tolerance of the joint covariance checks (symmetry, PSD, diagonal blocks).
+JOINT_RTOL = 1e-9
+
+#: What :func:`load_saved_map` returns: ``entries`` ``OrderedDict`` id → (mean (2,),
+#: cov (2, 2), observations) in the file's order, ``joint`` (2n, 2n) in that order,
+#: ``frame_id``, ``stamp`` (s).
+SavedMap = collections.namedtuple('SavedMap', 'entries joint frame_id stamp')
+
+
 class MapFileError(ValueError):
     """A map file that cannot be read (the message names the file and the entry)."""
 
 
-def save_map(path, entries, stamp=0.0, frame_id='map'):
-    """Write ``entries`` (``{id: (mean, cov, observations)}``) to ``path`` atomically."""
+def save_map(path, entries, stamp=0.0, frame_id='map', joint=None):
+    """Write ``entries`` (``{id: (mean, cov, observations)}``) to ``path`` atomically.
+
+    ``joint``: their joint covariance (2n, 2n) in the order of ``entries``, written as
+    ``joint_covariance`` (checked like :func:`load_saved_map` checks it: ValueError); None
+    writes none (the file then reads as block diagonal).
+    """
     data = {'frame_id': frame_id, 'stamp': float(stamp), 'landmarks': [
         {'id': int(mid), 'x': float(m[0]), 'y': float(m[1]),
          'covariance': [float(v) for v in np.asarray(c).reshape(-1)], 'observations': int(n)}
         for mid, (m, c, n) in entries.items()]}
+    if joint is not None:
+        joint = np.asarray(joint, dtype=float)
+        problem = joint_problem(joint, [np.asarray(c, dtype=float).reshape(2, 2)
+                                        for _, c, _ in entries.values()])
+        if problem:
+            raise ValueError('save_map %s: joint covariance %s' % (path, problem))
+        data['joint_covariance'] = [[float(v) for v in row] for row in joint]
     folder = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(folder):
         os.makedirs(folder)
@@ -43,8 +71,9 @@ def save_map(path, entries, stamp=0.0, frame_id='map'):
         raise
 
 
-def load_map(path):
-    """``({id: (mean, cov, observations)}, frame_id)`` of a map file; MapFileError if bad."""
+def load_saved_map(path):
+    """The map file ``path`` as a :data:`SavedMap`, its joint covariance block diagonal when
+    the file has none; MapFileError if anything in it is bad."""
     try:
         with open(path) as f:
             data = yaml.safe_load(f) or {}
@@ -71,4 +100,66 @@ def load_map(path):
     stamp = data.get('stamp', 0.0)
     if not isinstance(stamp, (int, float)) or not math.isfinite(stamp):
         raise MapFileError('%s: stamp %r is not a number' % (path, stamp))
-    return entries, str(data.get('frame_id', 'map'))
+    entries = collections.OrderedDict(entries)
+    joint = _read_joint(path, data.get('joint_covariance'), entries)
+    return SavedMap(entries, joint, str(data.get('frame_id', 'map')), float(stamp))
+
+
+def load_map(path):
+    """``({id: (mean, cov, observations)}, frame_id)`` of a map file; MapFileError if bad
+    (:func:`load_saved_map` gives the joint covariance and the stamp too)."""
+    saved = load_saved_map(path)
+    return saved.entries, saved.frame_id
+
+
+def block_diagonal(covs):
+    """The (2n, 2n) joint covariance of uncorrelated landmarks of covariances ``covs``."""
+    joint = np.zeros((2 * len(covs), 2 * len(covs)))
+    for k, c in enumerate(covs):
+        joint[2 * k:2 * k + 2, 2 * k:2 * k + 2] = c
+    return joint
+
+
+def joint_problem(joint, covs):
+    """What is wrong with ``joint`` as the joint covariance of landmarks whose own
+    covariances are ``covs`` (a list of (2, 2)), or '' when nothing is.
+
+    It must be (2n, 2n), finite, symmetric and positive semi-definite (both within
+    :data:`JOINT_RTOL` of its largest entry), its diagonal blocks ``covs``.
+    """
+    n = 2 * len(covs)
+    if joint.shape != (n, n):
+        return ('has shape %s, expected (%d, %d) for %d landmarks'
+                % (joint.shape, n, n, len(covs)))
+    if not np.all(np.isfinite(joint)):
+        return 'has non-finite entries'
+    if not n:
+        return ''
+    tol = JOINT_RTOL * max(float(np.max(np.abs(joint))), 1e-300)
+    if np.max(np.abs(joint - joint.T)) > tol:
+        return 'is not symmetric'
+    if float(np.min(np.linalg.eigvalsh(0.5 * (joint + joint.T)))) < -tol * n:
+        return 'is not positive semi-definite'
+    for k, c in enumerate(covs):
+        if np.max(np.abs(joint[2 * k:2 * k + 2, 2 * k:2 * k + 2] - c)) > tol:
+            return ('has a diagonal block %d that is not the covariance of landmarks[%d]'
+                    % (k, k))
+    return ''
+
+
+def _read_joint(path, rows, entries):
+    """The ``joint_covariance`` of a file (block diagonal of ``entries`` when absent)."""
+    covs = [c for _, c, _ in entries.values()]
+    if rows is None:
+        return block_diagonal(covs)
+    try:
+        joint = np.array([[float(v) for v in row] for row in rows], dtype=float)
+    except (TypeError, ValueError) as err:
+        raise MapFileError('%s: joint_covariance is not a list of rows of numbers (%s)'
+                           % (path, err))
+    if joint.size == 0:
+        joint = joint.reshape(0, 0)
+    problem = joint_problem(joint, covs)
+    if problem:
+        raise MapFileError('%s: joint_covariance %s' % (path, problem))
+    return joint
