@@ -17,6 +17,11 @@ add_message_files(
   PointArray.msg
 )
 
+add_service_files(
+  FILES
+  SetPose.srv
+)
+
 generate_messages(
   DEPENDENCIES
   std_msgs

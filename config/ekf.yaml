@@ -6,11 +6,13 @@ map_frame: map                            # frame of the estimate (REP 105 map)
 base_frame: base_link                     # robot frame; the corrected markers must be in it
 odom_frame: odom_noise                    # frame of the input odometry, child of map with publish_tf
 publish_tf: false                         # publish map → odom_frame (REP 105)
+transform_tolerance: 0.1                  # s, map → odom_frame is stamped this much after its pose (AMCL's transform_tolerance: tf consumers never extrapolate)
+initialpose_topic: initialpose            # pose resets (rviz's 2D Pose Estimate publishes /initialpose)
 path_period: 0.2                          # s between two poses of ~path
 path_max_length: 20000                    # poses kept in ~path
 filter_file: ''                           # a student's filter classes (practice/); '' = the package's
 map_file: ''                              # save/restore the landmark map here ('' = off)
-map_save_period: 10.0                     # s between two map saves (and one at shutdown)
+map_save_period: 10.0                     # s between two map saves (and one at shutdown); mode slam only
 load_map: true                            # start from map_file when it exists
 smoother: false                           # record the run so that ~smooth can re-estimate it all
 smoother_period: 0.0                      # s between automatic smoothings (0 = on request only)
@@ -55,3 +57,12 @@ lost_robot_inflation: 0.0                 # α: P_rr += α·P_rr when a whole fr
 lost_robot_min_markers: 2                 # ... for a frame of at least this many known landmarks
 lost_robot_max_tries: 5                   # ... inflations per frame at most
 lost_robot_max_sigma: [2.0, 1.0]          # m, rad: ... never beyond these σ of x/y and yaw
+# -- localization
+mode: slam                                # slam: build the map and localize on it; localization: on the saved map (map_file), robot pose only, the map fixed with its uncertainty
+localization_start: map_fix               # map_fix: no pose until two known landmarks give one; initial_pose: start at initial_pose (σ initial_pose_sigma), tentative until the map confirms it
+localization_add_landmarks: false         # unmapped ids enter the map (as fixed landmarks) instead of being ignored
+relocalize_after_frames: 3                # frames in a row with known landmarks outside the gate before relocalizing
+relocalization_window: 10.0               # s of frames a map fix may use (two landmarks seen one at a time, with the odometry between)
+relocalization_window_frames: 60          # frames a map fix may use at most
+relocalization_max_sigma: [0.3, 0.2]      # m, rad: a map fix less certain than this waits for more sightings
+relocalization_max_pairs: 40              # sightings a map fix uses at most (the newest)

@@ -32,6 +32,14 @@ def test_every_message_is_generated():
     assert sorted(re.findall(r'(\w+\.msg)', block)) == sorted(os.listdir(os.path.join(ROOT, 'msg')))
 
 
+def test_every_service_is_generated():
+    cmake = read('CMakeLists.txt')
+    block = cmake[cmake.index('add_service_files('):]
+    block = block[:block.index(')')]
+    assert sorted(re.findall(r'(\w+\.srv)', block)) == sorted(os.listdir(os.path.join(ROOT, 'srv')))
+    assert cmake.index('add_service_files(') < cmake.index('generate_messages(')
+
+
 def test_the_public_messages_are_the_thesis_ones():
     """Field names and types of BetterPoints / PointArray are the public interface (SPEC)."""
     def fields(name):

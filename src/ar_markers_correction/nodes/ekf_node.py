@@ -5,28 +5,43 @@ ROS Parameters (defaults in ``config/ekf.yaml``)
 ~map_frame : str, 'map'
     Frame of the estimate (REP 105 ``map``).
 ~base_frame : str, 'base_link'
-    Robot frame; the corrected markers must be expressed in it.
+    Robot frame; the corrected markers must be expressed in it (``base_footprint`` on the
+    Kobuki, ``launch/robot.launch``).
 ~odom_frame : str, 'odom_noise'
     Frame of the input odometry, the child of ``map`` when ``~publish_tf`` is true.
 ~publish_tf : bool, False
     Publish ``map → odom_frame`` (REP 105) so that ``odom_frame → base_frame`` from the
-    odometry source completes the tree. Off by default: the thesis' rviz view shows the
-    ground truth and the noisy odometry in their own frames next to the estimate. Meant for
-    odometry without a command delay: with ``odom_delay`` ≠ 0 (MRCLAM's commands) the
-    transform pairs the pose at ``t + odom_delay`` with the odometry pose at ``t``, so
-    ``map → base_frame`` through it is off by the motion during the delay.
+    odometry source completes the tree (``robot.launch`` turns it on). Off by default: the
+    thesis' rviz view shows the ground truth and the noisy odometry in their own frames next
+    to the estimate. One transform per published pose, computed from that pose and the
+    odometry message it is stamped with. Meant for odometry without a command delay: with
+    ``odom_delay`` ≠ 0 (MRCLAM's commands) the transform pairs the pose at ``t +
+    odom_delay`` with the odometry pose at ``t``, so ``map → base_frame`` through it is off
+    by the motion during the delay.
+~transform_tolerance : float, 0.1
+    Seconds ``map → odom_frame`` is future-dated: stamped with its pose's stamp plus this (as
+    AMCL does), so that a consumer looking up ``map → base_frame`` at the newest odometry's
+    stamp finds it without extrapolating. The price: at a stamp between two poses the
+    transform is the one of ``transform_tolerance`` s earlier (0 makes tf equal ``~pose``
+    exactly at its stamps).
+~initialpose_topic : str, 'initialpose'
+    Topic of the pose resets (resolved in the node's namespace: ``/initialpose``, where
+    rviz's "2D Pose Estimate" publishes).
 ~path_period : float, 0.2
     Seconds between two poses appended to ``~path``; ``~path_max_length`` (int, 20000) caps it.
 ~map_file : str, ''
-    A YAML file (``map_file`` format) the landmark map is saved to every
-    ``~map_save_period`` s (float, 10.0) and at shutdown, atomically; with ``~load_map`` (bool,
-    True) a node that starts and finds it starts from that map (relocalising with
-    ``relocalization_sigma``), so a restart loses nothing. '' = off. A bad file is logged as an
-    error and the node starts with an empty map.
+    A YAML file (``map_file`` format, with the landmarks' joint covariance) the landmark map
+    is saved to every ``~map_save_period`` s (float, 10.0) and at shutdown, atomically, in
+    ``mode: slam``; with ``~load_map`` (bool, True) a node that starts and finds it starts
+    from that map (relocalising with ``relocalization_sigma``), so a restart loses nothing.
+    In ``mode: localization`` it is the map localized on, and never written but by
+    ``~save_map``. '' = off. A bad file is logged as an error and the node starts with an
+    empty map (in localization mode: no map, never localized).
 ~smoother : bool, False
     Record the run (``EkfSlamPipeline(history=True)``) so that it can be smoothed: the whole
     trajectory and map re-estimated from all the data (:mod:`smoother`). Memory grows with
     the run (``docs/decisions.md`` "Smoothing a run"); the EKF's own outputs do not change.
+    ``mode: slam`` only (in localization mode an error is logged and it stays off).
 ~smoother_period : float, 0.0
     With ``~smoother``: seconds between two automatic smoothings (in a background thread;
     0 = only on request, see the ``~smooth`` service). Each smoothing solves the whole run
@@ -47,16 +62,27 @@ odom (nav_msgs/Odometry), remapped to /odomNoise by the launch file
     Its twist drives the velocity filter; its stamps time everything.
 correctedPosition (ar_markers_correction/PointArray)
     Corrected markers in ``~base_frame`` with per-axis standard deviations.
+initialpose (geometry_msgs/PoseWithCovarianceStamped), ``~initialpose_topic``
+    The robot is here now: x, y, yaw and their covariance (entries 0, 1, 5 of the 6 × 6);
+    the map is kept (:meth:`EkfSlamPipeline.set_pose`). A message in another frame than
+    ``~map_frame``, non-finite or with a covariance that is not positive definite is refused
+    (logged, counted ``initialpose_refused``).
 
 Publishers
 ----------
 /diagnostics (diagnostic_msgs/DiagnosticArray), 1 Hz
     Its counters: the filter's counters (updates, gated, ...), landmarks, dropped by reason;
-    WARN while something is being dropped.
+    WARN while something is being dropped, and while not localized (with the reason).
 ~pose (nav_msgs/Odometry)
     Robot pose in ``~map_frame`` with its covariance (x, y, yaw filled; z, roll, pitch
-    fixed by the planar model: 1e-9) and the filtered twist with its covariance. Stamped
-    with the time it refers to: the odometry's stamp + ``odom_delay`` (0 by default).
+    fixed by the planar model: 1e-9) and the filtered twist with its covariance. One per
+    odometry message (a marker frame's update shows in the next one), stamped with the time
+    it refers to: the odometry's stamp + ``odom_delay`` (0 by default). None while not
+    localized (``mode: localization``).
+~pose_with_covariance (geometry_msgs/PoseWithCovarianceStamped)
+    The same pose, for AMCL-style consumers.
+/tf ``~map_frame`` → ``~odom_frame``
+    With ``~publish_tf``: one per pose, stamped ``~transform_tolerance`` after it.
 ~path (nav_msgs/Path)
 ~landmarks (visualization_msgs/MarkerArray)
     Per landmark: a cylinder at the estimate, its id as text, its 95 % covariance ellipse.
@@ -68,6 +94,14 @@ Publishers
 
 Services
 --------
+~reset (std_srvs/Trigger)
+    Back to the initial state (the map of ``~map_file`` as loaded, or none; the next
+    odometry is the start).
+~set_pose (ar_markers_correction/SetPose)
+    As ``initialpose``; the response says whether the pose was taken, and why not.
+~save_map (std_srvs/Trigger)
+    Write the map (with its joint covariance) to ``~map_file`` now, in either mode;
+    ``success`` False with the reason when ``~map_file`` is '' or the map is empty.
 ~smooth (std_srvs/Trigger)
     With ``~smoother``: smooth now, publish ``~path_smoothed`` / ``~map_smoothed``; the
     response says how many keys, sightings and gated sightings, and how long it took.
@@ -82,20 +116,22 @@ import time
 import numpy as np
 import rospy
 import tf2_ros
-from geometry_msgs.msg import PoseStamped, TransformStamped
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry, Path
 from std_srvs.srv import Trigger, TriggerResponse
 from visualization_msgs.msg import MarkerArray
 
 from ar_markers_correction.msg import LandmarkArray, PointArray
-from ar_markers_correction.core.map_file import MapFileError, load_map, save_map
+from ar_markers_correction.srv import SetPose, SetPoseResponse
+from ar_markers_correction.core.map_file import MapFileError, load_saved_map, save_map
 from ar_markers_correction.core.outcomes import Status
 from ar_markers_correction.core.pipeline import DEFAULTS, EkfSlamPipeline
-from ar_markers_correction.core.transforms import (quaternion_to_yaw, se2_compose, se2_inverse,
-                                                   yaw_to_quaternion)
+from ar_markers_correction.core.transforms import quaternion_to_yaw, se2_compose, se2_inverse
 from ar_markers_correction.nodes.messages import (landmark_array, landmark_marker_array,
                                                   map_msg, markers_from_points, path_msg,
-                                                  pose_msg, smoothed_map_msg)
+                                                  planar_pose_of, pose_msg,
+                                                  pose_with_covariance_msg, smoothed_map_msg,
+                                                  transform_msg)
 from ar_markers_correction.nodes import params
 from ar_markers_correction.nodes.ros_util import Diagnostics, DropCounter, get_params
 
@@ -148,6 +184,10 @@ class EkfSlamNode(object):
     def __init__(self):
         self.cfg = get_params(NODE_DEFAULTS)
         filter_params = get_params(DEFAULTS)
+        self.localization = filter_params['mode'] == 'localization'
+        if self.localization and self.cfg['smoother']:
+            rospy.logerr('turtlebotEKF: ~smoother is for mode slam: off in mode localization')
+            self.cfg['smoother'] = False
         classes = None
         if self.cfg['filter_file']:
             classes = load_filter_classes(self.cfg['filter_file'])
@@ -166,35 +206,46 @@ class EkfSlamNode(object):
         self.path = Path()
         self.path.header.frame_id = self.cfg['map_frame']
         self.reported = self.filter.counters()
+        self.tolerance = rospy.Duration.from_sec(float(self.cfg['transform_tolerance']))
         self._advertise()
-        self.diagnostics = Diagnostics('turtlebotEKF', self._counters, self.drops)
+        self.diagnostics = Diagnostics('turtlebotEKF', self._counters, self.drops,
+                                       warning=self._not_localized)
         self.sub_odom = rospy.Subscriber('odom', Odometry, self.on_odom, queue_size=100)
         self.sub_markers = rospy.Subscriber('correctedPosition', PointArray, self.on_markers,
                                             queue_size=20)
+        self.sub_initialpose = rospy.Subscriber(self.cfg['initialpose_topic'],
+                                                PoseWithCovarianceStamped, self.on_initialpose,
+                                                queue_size=5)
 
     def _load_map(self):
         """Start from ``~map_file`` when it exists (and ``~load_map``); a bad file is logged
         and the node starts with an empty map."""
         path = self.cfg['map_file']
         if not (path and self.cfg['load_map'] and os.path.exists(path)):
+            if self.localization:
+                rospy.logerr('turtlebotEKF: mode localization needs a map: ~map_file %r %s',
+                             path, 'is not set' if not path else 'does not exist')
             return
         try:
-            entries, _ = load_map(path)
+            saved = load_saved_map(path)
         except MapFileError as err:
             rospy.logerr('turtlebotEKF: %s: starting with an empty map', err)
             return
-        self.filter.set_prior_map(entries)
-        rospy.loginfo('turtlebotEKF: starting on the %d landmarks of %s (ids %s)',
-                      len(entries), path, sorted(entries))
+        self.filter.set_prior_map(saved.entries, saved.joint)
+        rospy.loginfo('turtlebotEKF: %s on the %d landmarks of %s (ids %s)',
+                      'localizing' if self.localization else 'starting', len(saved.entries),
+                      path, sorted(saved.entries))
 
     def _advertise(self):
         """Publishers, the tf broadcaster, the map-saving and smoothing timers, the service."""
         self.pub_pose = rospy.Publisher('~pose', Odometry, queue_size=10)
+        self.pub_pose_cov = rospy.Publisher('~pose_with_covariance', PoseWithCovarianceStamped,
+                                            queue_size=10)
         self.pub_path = rospy.Publisher('~path', Path, queue_size=1, latch=True)
         self.pub_landmarks = rospy.Publisher('~landmarks', MarkerArray, queue_size=1, latch=True)
         self.pub_map = rospy.Publisher('~map', LandmarkArray, queue_size=1, latch=True)
         self.tf_broadcaster = tf2_ros.TransformBroadcaster() if self.cfg['publish_tf'] else None
-        if self.cfg['map_file']:
+        if self.cfg['map_file'] and not self.localization:   # the lab's map stays as it is
             # reset=True: a bag played in a loop moves /clock backwards; without it the
             # timer thread dies with ROSTimeMovedBackwardsException
             self.map_timer = rospy.Timer(rospy.Duration(float(self.cfg['map_save_period'])),
@@ -205,6 +256,9 @@ class EkfSlamNode(object):
         self.pub_map_smoothed = rospy.Publisher('~map_smoothed', LandmarkArray, queue_size=1,
                                                 latch=True)
         self.srv_smooth = rospy.Service('~smooth', Trigger, lambda _: self.smooth())
+        self.srv_reset = rospy.Service('~reset', Trigger, lambda _: self.reset())
+        self.srv_save_map = rospy.Service('~save_map', Trigger, lambda _: self.save_map_now())
+        self.srv_set_pose = rospy.Service('~set_pose', SetPose, self.on_set_pose)
         if self.cfg['smoother'] and float(self.cfg['smoother_period']) > 0.0:
             self.smooth_timer = rospy.Timer(rospy.Duration(float(self.cfg['smoother_period'])),
                                             lambda _: self._guarded(self.smooth), reset=True)
@@ -244,19 +298,52 @@ class EkfSlamNode(object):
             result = self.filter.on_markers(stamp.to_sec(), markers)
             self._report(result.status, 'marker frame at %.3f s' % stamp.to_sec())
             if result.status is Status.OK:
+                # the pose after this update goes out with the next odometry: one pose (and
+                # one map -> odom) per stamp, tf2 refuses a second one (TF_REPEATED_DATA)
                 self._publish_map(stamp)
-                self._publish_pose(self._pose_stamp(stamp))
 
-    def _pose_stamp(self, frame_stamp):
-        """Stamp of the pose after a frame: the newest odometry's (or the frame's when it is
-        newer), as that message's own stamp — a round trip through a float second moves a
-        stamp by up to a microsecond."""
-        t_pose = self.filter.pose_time()
-        if t_pose == self.last_odom.header.stamp.to_sec() + self.delay.to_sec():
-            return self.last_odom.header.stamp + self.delay
-        if t_pose == frame_stamp.to_sec():
-            return frame_stamp
-        return rospy.Time.from_sec(t_pose)
+    def on_initialpose(self, msg):
+        """``initialpose``: refused messages are logged and counted, never latched."""
+        ok, text = self.set_pose(msg)
+        if not ok:
+            self.drops.count('initialpose_refused', 'initial pose refused: %s' % text)
+        else:
+            rospy.loginfo('turtlebotEKF: %s', text)
+
+    def on_set_pose(self, req):
+        """The ``~set_pose`` service."""
+        ok, text = self.set_pose(req.pose)
+        if not ok:
+            self.drops.count('initialpose_refused', 'set_pose refused: %s' % text)
+        return SetPoseResponse(ok, text)
+
+    def set_pose(self, msg):
+        """Take the pose of a PoseWithCovarianceStamped; ``(taken, text)``."""
+        if msg.header.frame_id != self.cfg['map_frame']:
+            return False, 'frame %r, expected %r' % (msg.header.frame_id, self.cfg['map_frame'])
+        pose, cov = planar_pose_of(msg.pose)
+        with self.lock:
+            try:
+                self.filter.set_pose(pose, cov)
+            except ValueError as err:
+                return False, '%s (pose %s, covariance diagonal %s)' % (
+                    err, np.round(pose, 4).tolist(), np.diag(cov).tolist())
+        return True, 'pose set to x %.3f m, y %.3f m, yaw %.3f rad (sigma %s)' % (
+            pose[0], pose[1], pose[2], np.round(np.sqrt(np.diag(cov)), 4).tolist())
+
+    def reset(self):
+        """The ``~reset`` service: the filter back to its initial state."""
+        with self.lock:
+            self.filter.reset()
+            self.path.poses = []
+            self.last_path_t = None
+            stamp = rospy.Time.now()
+            self._publish_map(stamp)
+        if self.cfg['smoother']:
+            self._clear_smoothed(stamp)
+        rospy.logwarn('turtlebotEKF: reset on request: %d landmarks (the loaded map), '
+                      'the next odometry is the start', self.filter.landmark_count())
+        return TriggerResponse(True, 'reset: %d landmarks' % self.filter.landmark_count())
 
     def _report(self, status, what):
         """Log a reset, count a dropped message and the filter counters that grew."""
@@ -274,10 +361,14 @@ class EkfSlamNode(object):
 
     # -- outputs -------------------------------------------------------------------------
     def _publish_pose(self, stamp):
-        pose, cov = self.filter.pose()
+        estimate = self.filter.pose()
+        if estimate is None:          # not localized: no pose, no tf (/diagnostics says why)
+            return
+        pose, cov = estimate
         msg = pose_msg(stamp, self.cfg['map_frame'], self.cfg['base_frame'], pose, cov,
                        *self.filter.velocity_estimate())
         self.pub_pose.publish(msg)
+        self.pub_pose_cov.publish(pose_with_covariance_msg(msg))
         t = stamp.to_sec()
         if self.last_path_t is None or t - self.last_path_t >= self.cfg['path_period'] \
                 or t < self.last_path_t:
@@ -293,15 +384,10 @@ class EkfSlamNode(object):
             self._publish_map_to_odom(stamp, pose)
 
     def _publish_map_to_odom(self, stamp, pose):
+        """``map → odom`` = pose ⊕ odometry pose⁻¹, future-dated by ``~transform_tolerance``."""
         map_odom = se2_compose(pose, se2_inverse(np.array(odometry_pose(self.last_odom))))
-        tf = TransformStamped()
-        tf.header.stamp = stamp
-        tf.header.frame_id = self.cfg['map_frame']
-        tf.child_frame_id = self.cfg['odom_frame']
-        tf.transform.translation.x, tf.transform.translation.y = map_odom[0], map_odom[1]
-        r = tf.transform.rotation
-        r.x, r.y, r.z, r.w = yaw_to_quaternion(map_odom[2])
-        self.tf_broadcaster.sendTransform(tf)
+        self.tf_broadcaster.sendTransform(transform_msg(
+            stamp + self.tolerance, self.cfg['map_frame'], self.cfg['odom_frame'], map_odom))
 
     def _publish_map(self, stamp):
         arr = map_msg(stamp, self.cfg['map_frame'], self.filter.map_entries())
@@ -312,20 +398,44 @@ class EkfSlamNode(object):
         with self.lock:
             out = self.filter.counters()
             out['landmarks'] = self.filter.landmark_count()
+            out['localized'] = int(self.filter.localized()[0])
         return dict(out)
 
+    def _not_localized(self):
+        """'' when localized, else the reason (the WARN of /diagnostics)."""
+        with self.lock:
+            ok, reason = self.filter.localized()
+        return '' if ok else 'not localized: %s' % reason
+
     def save_map(self):
-        """Write the map to ``~map_file`` when it changed since the last write."""
+        """Write the map to ``~map_file`` when it changed since the last write (the timer)."""
+        self._write_map(only_if_changed=True)
+
+    def save_map_now(self):
+        """The ``~save_map`` service: write the map to ``~map_file`` now."""
+        if not self.cfg['map_file']:
+            return TriggerResponse(False, 'no ~map_file to write to')
+        ok, text = self._write_map(only_if_changed=False)
+        return TriggerResponse(ok, text)
+
+    def _write_map(self, only_if_changed):
+        """``(written, text)``; a write that fails is counted (``map_not_saved``)."""
         with self.lock:
             updates = (self.filter.counters()['updates'], self.filter.landmark_count())
-            if updates == self.saved_updates or not self.filter.landmark_count():
-                return
+            if not self.filter.landmark_count():
+                return False, 'the map is empty: nothing to save'
+            if only_if_changed and updates == self.saved_updates:
+                return False, 'unchanged'
             entries, stamp = self.filter.map_entries(), self.filter.odom_time() or 0.0
+            joint = self.filter.map_joint_covariance()
+        path = self.cfg['map_file']
         try:
-            save_map(self.cfg['map_file'], entries, stamp, self.cfg['map_frame'])
-            self.saved_updates = updates
-        except (IOError, OSError) as err:
-            self.drops.count('map_not_saved', 'cannot write %s (%s)' % (self.cfg['map_file'], err))
+            save_map(path, entries, stamp, self.cfg['map_frame'], joint=joint)
+        except (IOError, OSError, ValueError) as err:
+            self.drops.count('map_not_saved', 'cannot write %s (%s)' % (path, err))
+            return False, 'cannot write %s (%s)' % (path, err)
+        self.saved_updates = updates
+        return True, 'saved %d landmarks to %s' % (len(entries), path)
 
     def smooth(self):
         """Smooth the run so far and publish it (the ``~smooth`` service, the timer).

@@ -9,14 +9,14 @@ truth odometry, tf, detections and true marker map.
 """
 import numpy as np
 import rospy
-from geometry_msgs.msg import Point, PoseStamped, TransformStamped
+from geometry_msgs.msg import Point, PoseStamped, PoseWithCovarianceStamped, TransformStamped
 from nav_msgs.msg import Odometry, Path
 from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ar_markers_correction.msg import BetterPoints, Landmark, LandmarkArray, PointArray
 from ar_markers_correction.core.transforms import (ellipse_points, planar_covariance_6x6,
-                                                   yaw_to_quaternion)
+                                                   quaternion_to_yaw, yaw_to_quaternion)
 
 #: (r, g, b, a) of the landmark cylinders and ellipses (magenta).
 LANDMARK_COLOR = (1.0, 0.1, 0.8, 1.0)
@@ -44,6 +44,39 @@ def pose_msg(stamp, frame, child_frame, pose, cov, vel, vcov):
     msg.twist.twist.angular.z = float(vel[2])
     msg.twist.covariance = planar_covariance_6x6(vcov, PLANAR_FIXED_VARIANCE)
     return msg
+
+
+def pose_with_covariance_msg(odometry):
+    """geometry_msgs/PoseWithCovarianceStamped of an Odometry's header and pose (AMCL's
+    ``amcl_pose``)."""
+    out = PoseWithCovarianceStamped()
+    out.header = odometry.header
+    out.pose = odometry.pose
+    return out
+
+
+def planar_pose_of(msg):
+    """``(pose (3,), cov (3, 3))``: x, y, yaw of a geometry_msgs/PoseWithCovariance and the
+    entries 0, 1, 5 (x, y, yaw) of its 6 × 6 row-major covariance; the values as they are
+    (non-finite ones included: the caller checks)."""
+    p, q = msg.pose.position, msg.pose.orientation
+    quat = np.array([q.x, q.y, q.z, q.w], dtype=float)
+    norm = float(np.linalg.norm(quat)) if np.all(np.isfinite(quat)) else float('nan')
+    yaw = quaternion_to_yaw(quat / norm) if norm > 0.0 else float('nan')
+    C = np.array(msg.covariance, dtype=float).reshape(6, 6)
+    return np.array([p.x, p.y, yaw], dtype=float), C[np.ix_([0, 1, 5], [0, 1, 5])]
+
+
+def transform_msg(stamp, frame, child_frame, pose):
+    """geometry_msgs/TransformStamped ``frame`` → ``child_frame`` of a planar pose."""
+    tf = TransformStamped()
+    tf.header.stamp = stamp
+    tf.header.frame_id = frame
+    tf.child_frame_id = child_frame
+    tf.transform.translation.x, tf.transform.translation.y = float(pose[0]), float(pose[1])
+    r = tf.transform.rotation
+    r.x, r.y, r.z, r.w = yaw_to_quaternion(pose[2])
+    return tf
 
 
 def noisy_odometry_msg(stamp, frame, child_frame, pose, cov, v, w, twist_cov):

@@ -18,12 +18,16 @@ EKF_NODE = OptionTable('turtlebotEKF node', [
     option('odom_frame', 'odom_noise', 'frame of the input odometry, child of map with publish_tf',
            group='frames'),
     option('publish_tf', False, 'publish map → odom_frame (REP 105)', group='frames'),
+    option('transform_tolerance', 0.1, 's, map → odom_frame is stamped this much after its pose '
+           "(AMCL's transform_tolerance: tf consumers never extrapolate)", group='frames'),
+    option('initialpose_topic', 'initialpose', "pose resets (rviz's 2D Pose Estimate publishes "
+           '/initialpose)', group='frames'),
     option('path_period', 0.2, 's between two poses of ~path', group='outputs'),
     option('path_max_length', 20000, 'poses kept in ~path', group='outputs'),
     option('filter_file', '', "a student's filter classes (practice/); '' = the package's",
            group='practice'),
     option('map_file', '', "save/restore the landmark map here ('' = off)", group='map file'),
-    option('map_save_period', 10.0, 's between two map saves (and one at shutdown)',
+    option('map_save_period', 10.0, 's between two map saves (and one at shutdown); mode slam only',
            group='map file'),
     option('load_map', True, 'start from map_file when it exists', group='map file'),
     option('smoother', False, 'record the run so that ~smooth can re-estimate it all',

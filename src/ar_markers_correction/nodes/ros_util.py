@@ -65,13 +65,16 @@ class Diagnostics(object):
     ``drops`` is the node's :class:`DropCounter`. The status is OK, or WARN with the reasons
     when something was dropped during the last period: rqt_robot_monitor and the
     diagnostic aggregator show what a node threw away and why, while it keeps running.
+    ``warning``, optional, returns '' or a text that makes the status WARN while it lasts
+    (a state rather than a drop: "not localized: ...").
     """
 
-    def __init__(self, name, collect, drops, period=1.0):
+    def __init__(self, name, collect, drops, period=1.0, warning=None):
         from diagnostic_msgs.msg import DiagnosticArray  # noqa: F401 (fail early if absent)
         self.name = name
         self.collect = collect
         self.drops = drops
+        self.warning = warning
         self.last = {}
         self.pub = rospy.Publisher('/diagnostics', DiagnosticArray, queue_size=2)
         # reset=True: survives /clock moving backwards (a bag played in a loop)
@@ -84,9 +87,13 @@ class Diagnostics(object):
         status.hardware_id = rospy.get_name()
         recent = sorted(k for k, n in self.drops.counts.items() if n > self.last.get(k, 0))
         self.last = dict(self.drops.counts)
+        texts = [self.warning()] if self.warning is not None else []
         if recent:
+            texts.append('dropped: %s' % ', '.join(recent))
+        texts = [t for t in texts if t]
+        if texts:
             status.level = DiagnosticStatus.WARN
-            status.message = 'dropped: %s' % ', '.join(recent)
+            status.message = '; '.join(texts)
         else:
             status.level = DiagnosticStatus.OK
             status.message = 'ok'
