@@ -5,12 +5,18 @@
   <arg name="detector" default="none"
        doc="none (detections come from a bag or the simulator) | opencv (our cv2.aruco node) | aruco_ros"/>
   <arg name="noise" default="true" doc="false: no odomNoise node, the EKF reads /odom"/>
+  <arg name="odom_topic" default="$(eval '/odomNoise' if arg('noise') else '/odom')" doc="the EKF's odometry"/>
+  <arg name="odom_frame" default="$(eval 'odom_noise' if arg('noise') else 'odom')" doc="frame of odom_topic"/>
   <arg name="seed" default="-1" doc="seed of the odometry noise"/>
   <arg name="correction" default="true" doc="false: the corrector's bias surfaces off"/>
   <arg name="accepted_ids" default="[16, 17, 18, 19, 20, 21, 22, 23]" doc="ArUco ids the corrector keeps"/>
   <arg name="calibration_file" default="$(find ar_markers_correction)/config/calibration_thesis.yaml"/>
   <arg name="rviz" default="$(eval optenv('DISPLAY', '') != '')" doc="default: on when a display exists"/>
   <arg name="publish_tf" default="false" doc="EKF publishes map -> odom frame (REP 105)"/>
+  <arg name="transform_tolerance" default="0.1" doc="s, map -> odom is future-dated by this (as AMCL's)"/>
+  <arg name="base_frame" default="base_link"
+       doc="robot frame of the corrected markers and of the EKF's pose (base_footprint on the Kobuki: launch/robot.launch)"/>
+  <arg name="mode" default="slam" doc="slam | localization (on map_file, robot pose only)"/>
   <arg name="display_frames" default="true"
        doc="static identity map -> odom and map -> odom_noise, so that the truth (/odom) and the noisy
             odometry (/odomNoise) are drawn next to the estimate, as in the thesis' figures"/>
@@ -21,6 +27,7 @@
   <arg name="smoother_period" default="0.0" doc="s between automatic smoothings (0 = on request only)"/>
   <!-- camera mount base_link -> camera_aruco (camera optical frame: x right, y down, z forward) -->
   <arg name="camera_mount" default="true" doc="false when tf already has base_link -> camera_aruco"/>
+  <arg name="cam_parent" default="base_link" doc="frame the camera is mounted on (camera_mount and realsense)"/>
   <arg name="cam_x" default="0.10"/> <arg name="cam_y" default="0.0"/> <arg name="cam_z" default="0.20"/>
   <arg name="cam_yaw" default="-1.5707963267948966"/> <arg name="cam_pitch" default="0.0"/>
   <arg name="cam_roll" default="-1.5707963267948966"/>
@@ -45,7 +52,7 @@
 
   <node if="$(eval arg('camera_mount') and not arg('realsense'))" pkg="tf2_ros"
         type="static_transform_publisher" name="camera_mount_tf"
-        args="$(arg cam_x) $(arg cam_y) $(arg cam_z) $(arg cam_yaw) $(arg cam_pitch) $(arg cam_roll) base_link camera_aruco"/>
+        args="$(arg cam_x) $(arg cam_y) $(arg cam_z) $(arg cam_yaw) $(arg cam_pitch) $(arg cam_roll) $(arg cam_parent) camera_aruco"/>
   <!-- roslaunch-check passes with realsense2_camera absent: it skips an include whose if is false -->
   <include if="$(arg realsense)" file="$(find realsense2_camera)/launch/rs_camera.launch">
     <arg name="serial_no" value="$(arg rs_serial_no)"/>
@@ -53,7 +60,7 @@
     <arg name="color_fps" value="30"/> <arg name="enable_depth" value="false"/>
   </include>
   <node if="$(arg realsense)" pkg="tf2_ros" type="static_transform_publisher" name="camera_link_tf"
-        args="$(arg rs_x) $(arg rs_y) $(arg rs_z) $(arg rs_yaw) $(arg rs_pitch) $(arg rs_roll) base_link camera_link"/>
+        args="$(arg rs_x) $(arg rs_y) $(arg rs_z) $(arg rs_yaw) $(arg rs_pitch) $(arg rs_roll) $(arg cam_parent) camera_link"/>
   <node if="$(eval arg('realsense') and arg('aruco_from_driver'))" pkg="tf2_ros"
         type="static_transform_publisher" name="camera_aruco_tf"
         args="0 0 0 0 0 0 camera_color_optical_frame camera_aruco"/>
@@ -76,14 +83,18 @@
     <arg name="correction" value="$(arg correction)"/>
     <arg name="calibration_file" value="$(arg calibration_file)"/>
     <arg name="accepted_ids" value="$(arg accepted_ids)"/>
+    <arg name="target_frame" value="$(arg base_frame)"/>
   </include>
   <include if="$(arg noise)" file="$(find ar_markers_correction)/launch/odomNoise.launch">
     <arg name="seed" value="$(arg seed)"/>
   </include>
   <include file="$(find ar_markers_correction)/launch/turtlebotEKF.launch">
-    <arg name="odom_topic" value="$(eval '/odomNoise' if arg('noise') else '/odom')"/>
-    <arg name="odom_frame" value="$(eval 'odom_noise' if arg('noise') else 'odom')"/>
+    <arg name="odom_topic" value="$(arg odom_topic)"/>
+    <arg name="odom_frame" value="$(arg odom_frame)"/>
     <arg name="publish_tf" value="$(arg publish_tf)"/>
+    <arg name="transform_tolerance" value="$(arg transform_tolerance)"/>
+    <arg name="base_frame" value="$(arg base_frame)"/>
+    <arg name="mode" value="$(arg mode)"/>
     <arg name="filter_file" value="$(arg filter_file)"/>
     <arg name="extra_params" value="$(arg ekf_params)"/>
     <arg name="map_file" value="$(arg map_file)"/>

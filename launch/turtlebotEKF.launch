@@ -3,6 +3,9 @@
   <arg name="odom_topic" default="/odomNoise" doc="/odom when the noise node is off"/>
   <arg name="publish_tf" default="false" doc="publish map -> odom_frame (REP 105)"/>
   <arg name="odom_frame" default="odom_noise" doc="frame of the odometry on odom_topic"/>
+  <arg name="transform_tolerance" default="0.1" doc="s, map -> odom_frame is future-dated by this"/>
+  <arg name="base_frame" default="base_link" doc="robot frame (base_footprint on the Kobuki)"/>
+  <arg name="mode" default="slam" doc="slam | localization (on map_file)"/>
   <arg name="filter_file" default="" doc="a student's filter classes (Python file)"/>
   <arg name="map_file" default="" doc="save / restore the landmark map in this YAML file"/>
   <arg name="smoother" default="false" doc="record the run; ~smooth re-estimates it with all the data"/>
@@ -14,6 +17,9 @@
     <rosparam if="$(eval arg('extra_params') != '')" file="$(arg extra_params)" command="load"/>
     <param name="publish_tf" value="$(arg publish_tf)"/>
     <param name="odom_frame" value="$(arg odom_frame)"/>
+    <param name="transform_tolerance" type="double" value="$(arg transform_tolerance)"/>
+    <param name="base_frame" value="$(arg base_frame)"/>
+    <param name="mode" value="$(arg mode)"/>
     <param name="filter_file" value="$(arg filter_file)"/>
     <param name="map_file" value="$(arg map_file)"/>
     <param name="smoother" value="$(arg smoother)"/>

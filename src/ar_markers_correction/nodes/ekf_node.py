@@ -207,6 +207,7 @@ class EkfSlamNode(object):
         self.path.header.frame_id = self.cfg['map_frame']
         self.reported = self.filter.counters()
         self.tolerance = rospy.Duration.from_sec(float(self.cfg['transform_tolerance']))
+        self.tf_stamp = None           # stamp of the last map -> odom's pose
         self._advertise()
         self.diagnostics = Diagnostics('turtlebotEKF', self._counters, self.drops,
                                        warning=self._not_localized)
@@ -384,10 +385,17 @@ class EkfSlamNode(object):
             self._publish_map_to_odom(stamp, pose)
 
     def _publish_map_to_odom(self, stamp, pose):
-        """``map → odom`` = pose ⊕ odometry pose⁻¹, future-dated by ``~transform_tolerance``."""
+        """``map → odom`` = pose ⊕ odometry pose⁻¹, future-dated by ``~transform_tolerance``.
+
+        The first one (and the first after time went backwards) is also sent at the pose's
+        own stamp, so that a lookup at that stamp does not extrapolate into the past."""
         map_odom = se2_compose(pose, se2_inverse(np.array(odometry_pose(self.last_odom))))
-        self.tf_broadcaster.sendTransform(transform_msg(
-            stamp + self.tolerance, self.cfg['map_frame'], self.cfg['odom_frame'], map_odom))
+        frames = self.cfg['map_frame'], self.cfg['odom_frame']
+        out = [transform_msg(stamp + self.tolerance, frames[0], frames[1], map_odom)]
+        if self.tolerance > rospy.Duration(0) and (self.tf_stamp is None or stamp < self.tf_stamp):
+            out.insert(0, transform_msg(stamp, frames[0], frames[1], map_odom))
+        self.tf_stamp = stamp
+        self.tf_broadcaster.sendTransform(out)
 
     def _publish_map(self, stamp):
         arr = map_msg(stamp, self.cfg['map_frame'], self.filter.map_entries())
