@@ -47,6 +47,7 @@
   <arg name="sim_seed" default="0" doc="seed of the simulated camera noise"/>
   <arg name="laps" default="1"/> <arg name="duration" default="0"/>
   <arg name="rate_scale" default="1.0" doc="simulated seconds per wall second"/>
+  <arg name="sim_start_delay" default="1.0" doc="wall s between the subscribers being there and the start"/>
 
   <node if="$(arg sim)" pkg="ar_markers_correction" type="simulator_node.py" name="simulator" output="screen">
     <param name="world" value="$(arg world)"/>
@@ -54,6 +55,7 @@
     <param name="laps" value="$(arg laps)"/>
     <param name="duration" value="$(arg duration)"/>
     <param name="rate_scale" value="$(arg rate_scale)"/>
+    <param name="start_delay" value="$(arg sim_start_delay)"/>
     <param name="odom_frame" value="$(arg odom_frame)"/>
     <param name="base_frame" value="$(arg base_frame)"/>
     <remap from="/odom" to="$(arg odom_topic)"/>

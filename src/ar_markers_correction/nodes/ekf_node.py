@@ -406,7 +406,7 @@ class EkfSlamNode(object):
         with self.lock:
             out = self.filter.counters()
             out['landmarks'] = self.filter.landmark_count()
-            out['localized'] = int(self.filter.localized()[0])
+            out['localized_now'] = int(self.filter.localized()[0])
         return dict(out)
 
     def _not_localized(self):
