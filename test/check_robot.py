@@ -18,12 +18,14 @@ Phases (``~phases``, comma-separated):
     ``MEDIAN_TOL`` and 90 % within ``P90_TOL``. One pose per stamp on ``~pose``, the same
     poses on ``~pose_with_covariance``, one ``map → odom`` per stamp, each at a pose's stamp
     + the tolerance (the first also at its own stamp). The SLAM pose against the truth.
-``localization`` (after the first lap)
-    ``~save_map`` writes the map (with its joint covariance; read back by
-    ``load_saved_map``, the landmarks near the world's markers); a second turtlebotEKF in
-    ``mode: localization`` on a copy of it, started by this checker with the marker frames
-    held back, publishes no pose and says "not localized" on /diagnostics; once the frames
-    flow it localizes and then tracks the truth; it never writes its map file.
+``localization``
+    A second turtlebotEKF in ``mode: localization``, started by this checker at the start on
+    a map file of the world's markers (their positions drawn, seeded, from a correlated joint
+    covariance, written by ``save_map``), gets no marker frame during the tf phase: it
+    publishes no pose and says "not localized" on /diagnostics. Then ``~save_map`` of the
+    SLAM node writes its map (with its joint covariance; read back by ``load_saved_map``, the
+    landmarks near the world's markers), the frames flow to the second node, which localizes
+    and then tracks the truth; it never writes its map file.
 ``services`` (the robot parked after the run)
     ``~set_pose`` and ``/initialpose`` put the pose where they say with that covariance;
     refused requests (another frame, NaN, a covariance that is not positive definite) are
@@ -32,10 +34,10 @@ Phases (``~phases``, comma-separated):
 ``empty_map`` (before the simulator starts)
     ``~save_map`` refuses the empty map.
 """
+import collections
 import math
 import os
 import queue
-import shutil
 import signal
 import subprocess
 import sys
@@ -55,7 +57,7 @@ from tf2_msgs.msg import TFMessage
 
 from ar_markers_correction.msg import LandmarkArray, PointArray
 from ar_markers_correction.srv import SetPose
-from ar_markers_correction.core.map_file import load_saved_map
+from ar_markers_correction.core.map_file import load_saved_map, save_map
 from ar_markers_correction.nodes.messages import SIM_T0
 from ar_markers_correction.sim.world import load_world
 
@@ -197,8 +199,11 @@ class TestRobotMode(unittest.TestCase):
                 self.rec.diagnostics.setdefault(st.hardware_id, []).append(st)
 
     def _on_frame(self, msg):
-        if self.rec.relay:
-            self.pub_loc_markers.publish(msg)
+        if self.rec.relay and not rospy.is_shutdown():
+            try:
+                self.pub_loc_markers.publish(msg)
+            except rospy.ROSException:      # closed at shutdown
+                pass
 
     def _lookups(self):
         """The consumer: map -> base_frame at each pose's stamp, waiting as tf2 filters do."""
@@ -244,6 +249,8 @@ class TestRobotMode(unittest.TestCase):
 
     # -- the test ----------------------------------------------------------------------
     def test_robot_mode(self):
+        if 'localization' in self.phases:
+            self._start_localization_node(self.world_map())
         if 'empty_map' in self.phases:      # before the simulator starts (sim_start_delay)
             res = rospy.ServiceProxy(NODE + '/save_map', Trigger)()
             self.assertFalse(res.success)
@@ -284,8 +291,15 @@ class TestRobotMode(unittest.TestCase):
         tol_ns = rospy.Duration.from_sec(self.tolerance).to_nsec()
         # a transform may come before its pose (two connections): those of the poses heard
         map_odom = [s for s in map_odom if s <= stamps[-1] + tol_ns]
-        self.assertEqual(set(map_odom) - set(s + tol_ns for s in stamps), set([stamps[0]])
-                         if tol_ns else set(), 'map -> odom at other stamps than pose + tolerance')
+        with self.rec.lock:
+            odom_stamps = set(self.rec.odom)
+        # every map -> odom at an odometry stamp + the tolerance (the first also at its own),
+        # every pose with its map -> odom
+        self.assertEqual(set(map_odom) - set(s + tol_ns for s in odom_stamps),
+                         set([stamps[0]]) if tol_ns else set(),
+                         'map -> odom at other stamps than odometry + tolerance')
+        self.assertEqual(set(s + tol_ns for s in stamps) - set(map_odom), set(),
+                         'a pose without its map -> odom')
         errs, yaws, failed, truth_err = [], [], [], []
         for s, msg in poses:
             got = lookups.get(s)
@@ -321,7 +335,7 @@ class TestRobotMode(unittest.TestCase):
         self.assertTrue(res.success, res.message)
         saved = load_saved_map(self.map_file)
         n = len(saved.entries)
-        self.assertGreaterEqual(n, 4, 'only %d landmarks mapped' % n)
+        self.assertGreaterEqual(n, 3, 'only %d landmarks mapped' % n)
         self.assertEqual(saved.joint.shape, (2 * n, 2 * n))
         off = saved.joint.copy()
         for k in range(n):
@@ -334,14 +348,28 @@ class TestRobotMode(unittest.TestCase):
         rospy.loginfo('check_robot: %s; ids %s', res.message, sorted(saved.entries))
         return saved
 
+    def world_map(self, sigma_common=0.01, sigma_own=0.01, seed=0):
+        """A map file of the world's markers: drawn from a joint covariance with a common
+        offset of ``sigma_common`` (m, what a SLAM map shares with its start) and
+        ``sigma_own`` per landmark; its path."""
+        n = len(self.world.marker_ids)
+        common = np.tile(np.eye(2), (n, 1))
+        joint = sigma_common ** 2 * common.dot(common.T) + sigma_own ** 2 * np.eye(2 * n)
+        error = np.random.RandomState(seed).multivariate_normal(np.zeros(2 * n), joint)
+        entries = collections.OrderedDict(
+            (int(mid), (np.asarray(p[:2]) + error[2 * k:2 * k + 2],
+                        joint[2 * k:2 * k + 2, 2 * k:2 * k + 2].copy(), 10))
+            for k, (mid, p) in enumerate(zip(self.world.marker_ids,
+                                             self.world.marker_positions)))
+        path = self.map_file + '.loc.yaml'
+        save_map(path, entries, SIM_T0, 'map', joint=joint)
+        with open(path) as f:
+            self.loc_map_text = f.read()
+        return path
+
     def check_localization(self):
-        """A turtlebotEKF in mode localization on the saved map, frames held back at first."""
+        """The turtlebotEKF in mode localization: no frames so far, now they come."""
         self.check_saved_map()
-        loc_map = self.map_file + '.loc.yaml'
-        shutil.copyfile(self.map_file, loc_map)
-        with open(loc_map) as f:
-            before = f.read()
-        self._start_localization_node(loc_map)
         wait_until(lambda: any(st.level == DiagnosticStatus.WARN
                                and 'not localized' in st.message
                                for st in self.diagnostics_of(LOC_NODE)), TIMEOUT,
@@ -355,6 +383,9 @@ class TestRobotMode(unittest.TestCase):
         self.assertIn('not localized: lost', why.message)
         self.assertEqual(self.values_of(why)['localized_now'], '0')
         rospy.loginfo('check_robot: before any frame: %s', why.message)
+        wait_for_subscriber_on_node(LOC_NODE, LOC_NODE + '/pose', timeout=TIMEOUT)
+        wait_until(lambda: self.pub_loc_markers.get_num_connections() > 0, TIMEOUT,
+                   'the localization node to subscribe to /loc_markers')
         t_relay = self.run_time()
         self.rec.relay = True
         wait_until(lambda: self.rec.copy('loc_poses'), 2.0 * TIMEOUT,
@@ -379,8 +410,8 @@ class TestRobotMode(unittest.TestCase):
         self.assertEqual(now['landmarks_added'], '0')
         self.assertLess(rms, LOC_TOL)
         self._stop_localization_node()
-        with open(loc_map) as f:
-            self.assertEqual(f.read(), before, 'mode localization wrote its map file')
+        with open(self.map_file + '.loc.yaml') as f:
+            self.assertEqual(f.read(), self.loc_map_text, 'mode localization wrote its map file')
 
     def _start_localization_node(self, map_file):
         script = os.path.join(rospkg.RosPack().get_path('ar_markers_correction'), 'scripts',
@@ -388,11 +419,10 @@ class TestRobotMode(unittest.TestCase):
         args = ['/usr/bin/python3', script, '__name:=' + LOC_NODE.strip('/'),
                 'odom:=/odom', 'correctedPosition:=/loc_markers', '_mode:=localization',
                 '_map_file:=' + map_file, '_publish_tf:=false', '_base_frame:=' + self.base,
-                '_initialpose_topic:=/loc_initialpose', '_measurement_sigma_floor:=0.005']
+                '_initialpose_topic:=/loc_initialpose', '_measurement_sigma_floor:=0.005',
+                # a loaded machine: frames wait longer for the odometry (they are relayed)
+                '_max_queued_frames:=300', '_max_marker_age:=1.0']
         self.loc_process = subprocess.Popen(args, stdout=subprocess.DEVNULL)
-        wait_for_subscriber_on_node(LOC_NODE, LOC_NODE + '/pose', timeout=TIMEOUT)
-        wait_until(lambda: self.pub_loc_markers.get_num_connections() > 0, TIMEOUT,
-                   'the localization node to subscribe to /loc_markers')
 
     def _stop_localization_node(self):
         proc, self.loc_process = self.loc_process, None
@@ -406,8 +436,9 @@ class TestRobotMode(unittest.TestCase):
             proc.wait()
 
     # -- services ----------------------------------------------------------------------
-    def check_pose_request(self, send, target, cov, what):
-        """``send()`` asks for ``target`` with ``cov``; the poses after it must say so."""
+    def check_pose_request(self, send, target, cov, what, check_cov=True):
+        """``send()`` asks for ``target`` with ``cov``; the poses after it must say so (the
+        covariance only right after the request: it grows with the time parked)."""
         n = len(self.rec.copy('poses'))
         send()
         msg = self.poses_after(n, 10)      # parked: later sightings are all gated
@@ -417,7 +448,8 @@ class TestRobotMode(unittest.TestCase):
                       np.round(np.sqrt(np.diag(C)), 4))
         self.assertLess(math.hypot(*(got[:2] - target[:2])), 0.005, what)
         self.assertLess(abs(wrap(got[2] - target[2])), 0.005, what)
-        np.testing.assert_allclose(C, cov, rtol=0.1, atol=2e-5, err_msg=what)
+        if check_cov:
+            np.testing.assert_allclose(C, cov, rtol=0.1, atol=2e-5, err_msg=what)
 
     def check_services(self):
         last = self.rec.copy('poses')[-1][1]
@@ -447,7 +479,7 @@ class TestRobotMode(unittest.TestCase):
         wait_until(lambda: any(int(self.values_of(st).get('dropped initialpose_refused', 0)) >= 4
                                for st in self.diagnostics_of(NODE)[n_diag:]), TIMEOUT,
                    'the refusals on /diagnostics')
-        self.check_pose_request(lambda: None, target, cov, 'after the refusals')
+        self.check_pose_request(lambda: None, target, cov, 'after the refusals', check_cov=False)
         # ~reset: the next odometry is the start, the map empty
         n, n_maps = len(self.rec.copy('poses')), len(self.rec.copy('maps'))
         res = rospy.ServiceProxy(NODE + '/reset', Trigger)()

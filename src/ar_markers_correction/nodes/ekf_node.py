@@ -239,9 +239,10 @@ class EkfSlamNode(object):
 
     def _advertise(self):
         """Publishers, the tf broadcaster, the map-saving and smoothing timers, the service."""
-        self.pub_pose = rospy.Publisher('~pose', Odometry, queue_size=10)
+        # 1 s at 50 Hz: a consumer that falls behind for a moment loses nothing
+        self.pub_pose = rospy.Publisher('~pose', Odometry, queue_size=50)
         self.pub_pose_cov = rospy.Publisher('~pose_with_covariance', PoseWithCovarianceStamped,
-                                            queue_size=10)
+                                            queue_size=50)
         self.pub_path = rospy.Publisher('~path', Path, queue_size=1, latch=True)
         self.pub_landmarks = rospy.Publisher('~landmarks', MarkerArray, queue_size=1, latch=True)
         self.pub_map = rospy.Publisher('~map', LandmarkArray, queue_size=1, latch=True)
@@ -362,6 +363,13 @@ class EkfSlamNode(object):
 
     # -- outputs -------------------------------------------------------------------------
     def _publish_pose(self, stamp):
+        try:
+            self._publish_pose_at(stamp)
+        except rospy.ROSException:
+            if not rospy.is_shutdown():     # publishers close at shutdown: not an error then
+                raise
+
+    def _publish_pose_at(self, stamp):
         estimate = self.filter.pose()
         if estimate is None:          # not localized: no pose, no tf (/diagnostics says why)
             return
