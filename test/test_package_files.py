@@ -63,3 +63,12 @@ def test_package_xml_is_format_3_and_names_the_package():
     for needed in ('rospy', 'tf2_ros', 'nav_msgs', 'visualization_msgs', 'geometry_msgs',
                    'message_runtime', 'python3-numpy', 'python3-yaml', 'rostest'):
         assert needed in deps, needed
+
+
+def test_rviz_2d_pose_estimate_publishes_the_ekf_initialpose():
+    import yaml
+    from ar_markers_correction.nodes import params
+    cfg = yaml.safe_load(read('rviz/ekf_slam.rviz'))
+    tools = dict((t['Class'], t) for t in cfg['Visualization Manager']['Tools'])
+    topic = params.EKF_NODE.defaults()['initialpose_topic']
+    assert tools['rviz/SetInitialPose']['Topic'] == '/' + topic   # the node at the root
