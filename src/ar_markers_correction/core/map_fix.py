@@ -67,14 +67,17 @@ def relative_poses(frames):
     return C, D
 
 
-def _pairs(frames, cmap, max_pairs):
-    """The sightings of mapped landmarks, newest first, at most ``max_pairs``:
-    ``[(frame index, id, y, R)]``."""
+def _pairs(frames, cmap, max_pairs, per_landmark):
+    """The sightings of mapped landmarks, newest first, at most ``max_pairs`` and at most
+    ``per_landmark`` of each landmark: ``[(frame index, id, y, R)]``."""
     out = []
+    count = {}
     for i in range(len(frames) - 1, -1, -1):
         for mid, y, R in frames[i].sightings:
-            if mid in cmap and len(out) < max_pairs:
-                out.append((i, int(mid), np.asarray(y, dtype=float), np.asarray(R, dtype=float)))
+            mid = int(mid)
+            if mid in cmap and len(out) < max_pairs and count.get(mid, 0) < per_landmark:
+                count[mid] = count.get(mid, 0) + 1
+                out.append((i, mid, np.asarray(y, dtype=float), np.asarray(R, dtype=float)))
     return out
 
 
@@ -144,17 +147,23 @@ class MapFixer(object):
         m, rad: a fix less certain than this is not taken (wait for more sightings).
     max_pairs : int
         Sightings used at most (the newest), bounding the cost.
+    per_landmark : int
+        Sightings of one landmark used at most (the newest): consecutive frames see a
+        landmark from nearly the same place with nearly the same detector error, so taking
+        dozens of them as independent would make the fix overconfident.
     """
 
-    def __init__(self, gate_probability=0.99, max_sigma=(0.3, 0.2), max_pairs=40):
+    def __init__(self, gate_probability=0.99, max_sigma=(0.3, 0.2), max_pairs=40,
+                 per_landmark=3):
         self.p = float(gate_probability)
         self.max_sigma = (float(max_sigma[0]), float(max_sigma[1]))
         self.max_pairs = int(max_pairs)
+        self.per_landmark = int(per_landmark)
 
     def fix(self, frames, cmap):
         """``(MapFix, '')`` or ``(None, reason)`` for the window ``frames`` (oldest first)."""
         frames = list(frames)
-        pairs = _pairs(frames, cmap, self.max_pairs)
+        pairs = _pairs(frames, cmap, self.max_pairs, self.per_landmark)
         ids = sorted(set(mid for _, mid, _, _ in pairs))
         if len(ids) < 2:
             return None, ('no known landmark in view' if not ids else
