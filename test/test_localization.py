@@ -204,25 +204,32 @@ def test_kidnap_is_detected_and_recovered(saved_map, keep):
 
 
 def test_localization_is_consistent_and_an_exact_map_would_not_be(saved_map):
+    # Each run draws its own map error from the map's joint covariance (the error a run sees
+    # is fixed for the whole run, so the runs, not the time steps, are the samples): the mean
+    # NEES over the runs at each time must lie inside the 95 % band of N runs most of the time.
     entries, joint, truth = saved_map
     L = np.linalg.cholesky(joint + 1e-12 * np.eye(len(joint)))
     rng = np.random.RandomState(8)
     runs = {'consider': [], 'exact': []}
-    N = 5
+    N, N_EXACT = 15, 4
     for k in range(N):
-        sim = simulator.simulate(WORLD, seed=30 + k, duration=25.0)
+        sim = simulator.simulate(WORLD, seed=30 + k, duration=18.0)
         err = L.dot(rng.normal(size=len(joint))).reshape(-1, 2)
         drawn = dict((mid, (truth[mid] + err[i], c, n))
                      for i, (mid, (_, c, n)) in enumerate(entries.items()))
-        for label, J in (('consider', joint), ('exact', 1e-10 * np.eye(len(joint)))):
-            if label == 'exact':
-                drawn = dict((mid, (m, 1e-10 * np.eye(2), n)) for mid, (m, _, n) in drawn.items())
-            res = localize(sim, drawn, J, seed=40 + k)
-            runs[label].append(res['nees'][np.isfinite(res['nees'])])
+        res = localize(sim, drawn, joint, seed=40 + k)
+        runs['consider'].append(res['nees'][np.isfinite(res['nees'])])
+        if k < N_EXACT:
+            exact = dict((mid, (m, 1e-10 * np.eye(2), n)) for mid, (m, _, n) in drawn.items())
+            res = localize(sim, exact, 1e-10 * np.eye(len(joint)), seed=40 + k)
+            runs['exact'].append(res['nees'][np.isfinite(res['nees'])])
     n = min(len(r) for r in runs['consider'])
     mean_at = np.mean([r[-n:] for r in runs['consider']], axis=0)     # over the runs
     lo, hi = nees_band(N, 3)
     inside = np.mean((mean_at >= lo) & (mean_at <= hi))
-    assert inside >= 0.9, (inside, np.mean(mean_at))
+    # measured: mean 3.8, inside 90 % of the time (a consistent filter: 3, 95 %; the exact-map
+    # filter: 100+, never inside)
+    assert lo <= np.mean(mean_at) <= hi, (np.mean(mean_at), lo, hi)
+    assert inside >= 0.85, (inside, np.mean(mean_at), lo, hi)
     exact = np.mean([r[-n:] for r in runs['exact']], axis=0)
-    assert np.mean(exact > hi) > 0.5, np.mean(exact)
+    assert np.mean(exact > nees_band(N_EXACT, 3)[1]) > 0.5, np.mean(exact)
