@@ -233,3 +233,72 @@ def test_localization_is_consistent_and_an_exact_map_would_not_be(saved_map):
     assert inside >= 0.85, (inside, np.mean(mean_at), lo, hi)
     exact = np.mean([r[-n:] for r in runs['exact']], axis=0)
     assert np.mean(exact > nees_band(N_EXACT, 3)[1]) > 0.5, np.mean(exact)
+
+
+# -- the pipeline's pose input and map handling, on hand-made messages ------------------------
+def straight_run(pipe, t0=0.0, t1=2.0, v=0.2, frame_ids=(), lm=None):
+    """Odometry at 50 Hz driving straight at ``v``; a frame every 0.1 s seeing the landmarks
+    ``lm`` (id → map xy) from the true pose (the robot starts at the map origin)."""
+    lm = lm or {}
+    for k in range(int(round((t1 - t0) * 50)) + 1):
+        t = t0 + k / 50.0
+        pipe.on_odom(t, [v, 0.0, 0.0], (v * t, 0.0, 0.0))
+        if k % 5 == 0 and k:
+            pipe.on_markers(t, [(mid, np.array(lm[mid]) - [v * t, 0.0], 1e-4 * np.eye(2))
+                                for mid in frame_ids])
+
+
+def test_set_pose_in_slam_keeps_the_map_and_takes_the_pose_and_covariance():
+    from ar_markers_correction.core.pipeline import EkfSlamPipeline
+    lm = {16: [2.0, 1.0], 17: [3.0, -1.0]}
+    pipe = EkfSlamPipeline(params(min_sightings=1))
+    straight_run(pipe, frame_ids=(16, 17), lm=lm)
+    before = pipe.landmarks()
+    cov = np.diag([0.04, 0.09, 0.01])
+    pipe.set_pose([1.0, 2.0, 0.5], cov)
+    pose, P = pipe.pose()
+    assert pose == pytest.approx([1.0, 2.0, 0.5], abs=1e-12)
+    assert P == pytest.approx(cov, abs=2e-8)       # + the fresh increment's integrator_P0
+    for mid, (m, c) in pipe.landmarks().items():
+        assert m == pytest.approx(before[mid][0], abs=0) and c == pytest.approx(before[mid][1])
+    with pytest.raises(ValueError):
+        pipe.set_pose([np.nan, 0.0, 0.0], cov)
+    with pytest.raises(ValueError):
+        pipe.set_pose([0.0, 0.0, 0.0], -cov)
+    assert pipe.pose()[0] == pytest.approx([1.0, 2.0, 0.5], abs=1e-12)   # refused: untouched
+
+
+def test_set_pose_before_the_first_odometry_is_where_the_filter_starts():
+    from ar_markers_correction.core.pipeline import EkfSlamPipeline
+    pipe = EkfSlamPipeline(params())
+    pipe.set_pose([1.0, -1.0, 0.3], 0.01 * np.eye(3))
+    pipe.on_odom(0.0, [0.0, 0.0, 0.0], (5.0, 5.0, 0.0))
+    assert pipe.pose()[0] == pytest.approx([1.0, -1.0, 0.3], abs=1e-12)
+
+
+def test_localization_without_a_map_says_so_and_unmapped_ids_are_counted():
+    from ar_markers_correction.core.pipeline import EkfSlamPipeline
+    pipe = EkfSlamPipeline(params(mode='localization'))
+    straight_run(pipe, frame_ids=(16,), lm={16: [2.0, 1.0]})
+    assert pipe.pose() is None
+    ok, why = pipe.localized()
+    assert not ok and 'no map' in why
+    assert pipe.counters()['unmapped_ignored'] == 20
+
+
+def test_localization_adds_unmapped_ids_only_when_asked():
+    from ar_markers_correction.core.pipeline import EkfSlamPipeline
+    lm = {16: [2.0, 1.0], 17: [3.0, -1.0], 30: [2.5, 0.5]}
+    prior = dict((mid, (np.array(lm[mid]), 1e-4 * np.eye(2), 10)) for mid in (16, 17))
+    for add in (False, True):
+        pipe = EkfSlamPipeline(params(mode='localization', localization_add_landmarks=add))
+        pipe.set_prior_map(prior)
+        straight_run(pipe, frame_ids=(16, 17, 30), lm=lm)
+        assert pipe.localized()[0]
+        assert pipe.pose()[0] == pytest.approx([0.4, 0.0, 0.0], abs=1e-3)
+        if add:
+            assert 30 in pipe.landmarks()
+            assert pipe.landmarks()[30][0] == pytest.approx(lm[30], abs=1e-3)
+            assert pipe.map_joint_covariance().shape == (6, 6)
+        else:
+            assert 30 not in pipe.landmarks() and pipe.counters()['unmapped_ignored'] > 0
