@@ -5,6 +5,6 @@ camera_frame: camera_aruco   # frame of the detections (the thesis' name)
 use_message_frame: false     # true: use each marker's header.frame_id instead
 target_frame: base_link
 calibration_file: ''         # '' = the thesis' coefficients; launch passes config/calibration_thesis.yaml
-correction_enabled: true     # false: bias surfaces off, deviation model kept
+correction: true             # false: bias surfaces off, deviation model kept (old name correction_enabled)
 tf_timeout: 0.2              # s to wait for camera_frame -> target_frame at a message's stamp
 reset_jump: 1.0              # s, a larger jump back in stamps is a restart

@@ -4,8 +4,15 @@
   <arg name="use_sim_time" default="false"/>
   <arg name="detector" default="none"
        doc="none (detections come from a bag or the simulator) | opencv (our cv2.aruco node) | aruco_ros"/>
+  <arg name="marker_size" default="0.15" doc="detector: side of the black marker square, m (Gazebo tags: 0.135)"/>
+  <arg name="dictionary" default="DICT_ARUCO_ORIGINAL" doc="detector:=opencv: OpenCV DICT_* name"/>
+  <arg name="image" default="/camera/color/image_raw" doc="detector: sensor_msgs/Image topic"/>
+  <arg name="camera_info" default="/camera/color/camera_info" doc="detector: sensor_msgs/CameraInfo topic"/>
+  <arg name="camera_frame" default="camera_color_optical_frame"
+       doc="detector:=aruco_ros: the optical frame of the image (marker_publisher's camera_frame)"/>
   <arg name="noise" default="true" doc="false: no odomNoise node, the EKF reads /odom"/>
-  <arg name="seed" default="-1" doc="seed of the odometry noise"/>
+  <arg name="seed" default="-1" doc="deprecated alias of noise_seed"/>
+  <arg name="noise_seed" default="$(arg seed)" doc="seed of the odometry noise (odomNoise); -1 = fresh"/>
   <arg name="correction" default="true" doc="false: the corrector's bias surfaces off"/>
   <arg name="accepted_ids" default="[16, 17, 18, 19, 20, 21, 22, 23]" doc="ArUco ids the corrector keeps"/>
   <arg name="calibration_file" default="$(find ar_markers_correction)/config/calibration_thesis.yaml"/>
@@ -15,7 +22,7 @@
        doc="static identity map -> odom and map -> odom_noise, so that the truth (/odom) and the noisy
             odometry (/odomNoise) are drawn next to the estimate, as in the thesis' figures"/>
   <arg name="filter_file" default="" doc="run a student's filter classes instead of the package's"/>
-  <arg name="ekf_params" default="" doc="extra EKF parameters (YAML), e.g. config/ekf_sim.yaml"/>
+  <arg name="ekf_params" default="" doc="EKF parameter overrides (YAML), e.g. config/ekf_sim.yaml"/>
   <arg name="map_file" default="" doc="save / restore the EKF's landmark map (YAML); '' = off"/>
   <arg name="smoother" default="false" doc="record the run: rosservice call /turtlebotEKF/smooth re-estimates it with all the data"/>
   <arg name="smoother_period" default="0.0" doc="s between automatic smoothings (0 = on request only)"/>
@@ -71,6 +78,11 @@
        to realsense2_camera's /camera/color/image_raw and camera_info) -->
   <include unless="$(eval arg('detector') == 'none')" file="$(find ar_markers_correction)/launch/detector.launch">
     <arg name="detector" value="$(arg detector)"/>
+    <arg name="marker_size" value="$(arg marker_size)"/>
+    <arg name="dictionary" value="$(arg dictionary)"/>
+    <arg name="image" value="$(arg image)"/>
+    <arg name="camera_info" value="$(arg camera_info)"/>
+    <arg name="camera_frame" value="$(arg camera_frame)"/>
   </include>
   <include file="$(find ar_markers_correction)/launch/dataGetter.launch">
     <arg name="correction" value="$(arg correction)"/>
@@ -78,14 +90,14 @@
     <arg name="accepted_ids" value="$(arg accepted_ids)"/>
   </include>
   <include if="$(arg noise)" file="$(find ar_markers_correction)/launch/odomNoise.launch">
-    <arg name="seed" value="$(arg seed)"/>
+    <arg name="seed" value="$(arg noise_seed)"/>
   </include>
   <include file="$(find ar_markers_correction)/launch/turtlebotEKF.launch">
     <arg name="odom_topic" value="$(eval '/odomNoise' if arg('noise') else '/odom')"/>
     <arg name="odom_frame" value="$(eval 'odom_noise' if arg('noise') else 'odom')"/>
     <arg name="publish_tf" value="$(arg publish_tf)"/>
     <arg name="filter_file" value="$(arg filter_file)"/>
-    <arg name="extra_params" value="$(arg ekf_params)"/>
+    <arg name="ekf_params" value="$(arg ekf_params)"/>
     <arg name="map_file" value="$(arg map_file)"/>
     <arg name="smoother" value="$(arg smoother)"/>
     <arg name="smoother_period" value="$(arg smoother_period)"/>

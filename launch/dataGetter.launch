@@ -10,7 +10,7 @@
   <node pkg="ar_markers_correction" type="dataGetter.py" name="ar_marker_corrector" output="screen">
     <rosparam file="$(arg params)" command="load"/>
     <param name="calibration_file" value="$(arg calibration_file)"/>
-    <param name="correction_enabled" value="$(arg correction)"/>
+    <param name="correction" value="$(arg correction)"/>
     <param name="camera_frame" value="$(arg camera_frame)"/>
     <param name="target_frame" value="$(arg target_frame)"/>
     <rosparam param="accepted_ids" subst_value="true">$(arg accepted_ids)</rosparam>

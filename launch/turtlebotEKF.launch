@@ -8,10 +8,11 @@
   <arg name="smoother" default="false" doc="record the run; ~smooth re-estimates it with all the data"/>
   <arg name="smoother_period" default="0.0" doc="s between automatic smoothings (0 = on request)"/>
   <arg name="params" default="$(find ar_markers_correction)/config/ekf.yaml"/>
-  <arg name="extra_params" default="" doc="a YAML loaded after params (e.g. config/ekf_sim.yaml)"/>
+  <arg name="extra_params" default="" doc="deprecated alias of ekf_params"/>
+  <arg name="ekf_params" default="$(arg extra_params)" doc="a YAML loaded after params (e.g. config/ekf_sim.yaml)"/>
   <node pkg="ar_markers_correction" type="turtlebotEKF.py" name="turtlebotEKF" output="screen">
     <rosparam file="$(arg params)" command="load"/>
-    <rosparam if="$(eval arg('extra_params') != '')" file="$(arg extra_params)" command="load"/>
+    <rosparam if="$(eval arg('ekf_params') != '')" file="$(arg ekf_params)" command="load"/>
     <param name="publish_tf" value="$(arg publish_tf)"/>
     <param name="odom_frame" value="$(arg odom_frame)"/>
     <param name="filter_file" value="$(arg filter_file)"/>

@@ -51,7 +51,7 @@ class PipelineRunner(object):
     ekf_params, noise_params : dict, optional
         Overrides of ``pipeline.DEFAULTS`` and of :data:`NOISE_DEFAULTS`.
     correction : bool
-        The corrector's bias surfaces on (``correction_enabled``).
+        The corrector's bias surfaces on (the corrector node's ``~correction``).
     calibration_file : str
         Calibration YAML ('' = the thesis' values).
     accepted_ids, max_range : corrector parameters.

@@ -13,8 +13,10 @@ ROS Parameters (defaults in ``config/corrector.yaml``)
 ~target_frame : str, 'base_link'
 ~calibration_file : str, ''
     Calibration YAML (``config/calibration_thesis.yaml`` format); '' = the thesis' values.
-~correction_enabled : bool, True
+~correction : bool, True
     False keeps the deviation model but switches the bias surfaces off (for comparisons).
+    ``~correction_enabled``, its deprecated name, is read (with a warning) when
+    ``~correction`` is not set.
 ~tf_timeout : float, 0.2
     Seconds to wait for the transform at a message's stamp before that frame is dropped.
     After a failed lookup the next frames do not wait (so none is lost behind a blocked
@@ -68,7 +70,7 @@ def load_model(cfg):
     """The calibration model the parameters ask for."""
     model = (CalibrationModel.from_yaml(cfg['calibration_file']) if cfg['calibration_file']
              else CalibrationModel.thesis_default())
-    if not cfg['correction_enabled']:
+    if not cfg['correction']:
         model = CalibrationModel.identity(model.polyX_dev, model.polyZ_dev, model.sigma_y,
                                           model.sigma_floor)
     return model
@@ -79,6 +81,12 @@ class CorrectorNode(object):
 
     def __init__(self):
         self.cfg = get_params(DEFAULTS)
+        if rospy.has_param('~correction_enabled'):
+            used = not rospy.has_param('~correction')
+            rospy.logwarn('ar_marker_corrector: ~correction_enabled is deprecated (%s), use '
+                          '~correction', 'used' if used else 'ignored: ~correction is set')
+            if used:
+                self.cfg['correction'] = bool(rospy.get_param('~correction_enabled'))
         self.model = load_model(self.cfg)
         self.corrector = MarkerCorrector(self.model, self.cfg['accepted_ids'],
                                          float(self.cfg['max_range']))
@@ -99,7 +107,7 @@ class CorrectorNode(object):
         rospy.loginfo('ar_marker_corrector: ids %s, range <= %.2f m, %s -> %s, correction %s (%s)',
                       sorted(self.corrector.accepted_ids), self.corrector.max_range_z,
                       self.cfg['camera_frame'], self.cfg['target_frame'],
-                      'on' if self.cfg['correction_enabled'] else 'OFF',
+                      'on' if self.cfg['correction'] else 'OFF',
                       self.cfg['calibration_file'] or 'thesis defaults')
 
     def source_frame(self, marker):

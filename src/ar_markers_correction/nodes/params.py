@@ -51,7 +51,8 @@ CORRECTOR = OptionTable('corrector', [
     option('target_frame', 'base_link', 'frame of /correctedPosition', group='corrector'),
     option('calibration_file', '', "calibration YAML; '' = the thesis' coefficients",
            group='corrector'),
-    option('correction_enabled', True, 'false: bias surfaces off, deviation model kept',
+    option('correction', True, 'false: bias surfaces off, deviation model kept '
+           '(~correction_enabled: its deprecated name, read when ~correction is not set)',
            group='corrector'),
     option('tf_timeout', 0.2, 's to wait for camera_frame → target_frame at a message\'s stamp',
            group='corrector'),

@@ -81,7 +81,7 @@ def replay_run(run, bag, world, mount, variant, out_dir, rate, rviz, duration):
     os.makedirs(rdir, exist_ok=True)
     out_bag = os.path.join(rdir, 'output.bag')
     args = dict(mount)
-    args.update({'seed': run['noise_seed'], 'correction': 'true' if correction else 'false',
+    args.update({'noise_seed': run['noise_seed'], 'correction': 'true' if correction else 'false',
                  'calibration_file': os.path.join(ROOT, calibration),
                  'ekf_params': os.path.join(ROOT, EKF_SIM_PARAMS),
                  'accepted_ids': '[%s]' % ', '.join(str(i) for i in world.accepted_ids),
