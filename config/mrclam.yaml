@@ -74,3 +74,7 @@ ekf:
   # heading error) every sighting fails the 99 % gate and the filter never recovers (aligned
   # ATE 0.9-1.1 m on robots 3 and 5): inflate the robot's covariance and retry the frame.
   lost_robot_inflation: 1.0
+  # The barcode camera sees a landmark now and then, not in every frame, and two landmarks
+  # stand 0.18 m apart: no sighting-rate condition, no exclusion around mapped landmarks.
+  init_min_fraction: 0.0
+  init_exclusion: 0.0

@@ -106,7 +106,7 @@ def test_reported_covariance_is_consistent():
 
 
 def test_new_landmark_needs_agreeing_sightings():
-    pipe = EkfSlamPipeline({'min_sightings': 3, 'init_agreement': 0.1})
+    pipe = EkfSlamPipeline({'min_sightings': 3, 'init_agreement': 0.1, 'init_min_fraction': 0.0})
     R = np.eye(2) * 1e-4
 
     def frame(t, xy):   # a frame, then the odometry that reaches its stamp
@@ -126,7 +126,7 @@ def test_new_landmark_needs_agreeing_sightings():
 
 
 def test_bad_and_out_of_order_input_is_dropped_and_counted():
-    pipe = EkfSlamPipeline()
+    pipe = EkfSlamPipeline({'init_min_fraction': 0.0})   # a landmark after 3 sightings
     R = np.eye(2) * 1e-4
     assert pipe.on_markers(0.0, [(16, [1.0, 0.0], R)]).status is Status.NO_ODOM
     assert pipe.on_odom(1.0, [0.1, 0, 0]).status is Status.FIRST

@@ -41,7 +41,7 @@ def test_twist_hold(hold, expected):
 
 def test_delay_shifts_the_odometry_time_and_frames_wait_for_it():
     pipe = EkfSlamPipeline({'odom_delay': 0.5, 'odom_twist_hold': 'next', 'max_dt': 2.0,
-                            'velocity_R': STILL, 'min_sightings': 1})
+                            'velocity_R': STILL, 'min_sightings': 1, 'init_min_fraction': 0.0})
     drive(pipe, [10.0, 11.0], [[1.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
     assert pipe.odom_time() == 11.5
     assert pipe.pose()[0][0] == pytest.approx(1.0, abs=1e-4)
@@ -99,7 +99,8 @@ def test_ray_covariance_rotates_along_the_line_of_sight():
 
 def lost_robot(params):
     """Two landmarks mapped, then the heading made 0.3 rad wrong with σ 0.01 rad."""
-    p = {'min_sightings': 1, 'velocity_R': STILL, 'measurement_sigma_floor': 0.01}
+    p = {'min_sightings': 1, 'init_min_fraction': 0.0, 'velocity_R': STILL,
+         'measurement_sigma_floor': 0.01}
     p.update(params)
     pipe = EkfSlamPipeline(p)
     R = np.eye(2) * 1e-4

@@ -1,5 +1,7 @@
 """core.landmark_init.LandmarkInitializer directly: agreement around the median of the last
-``min_sightings`` sightings, the oldest sighting leaving on disagreement, the timeout."""
+``min_sightings`` sightings, the oldest sighting leaving on disagreement, the timeout (these
+tests switch the rate condition off), the rate over the last ``init_window`` frames and the
+exclusion around mapped landmarks."""
 import numpy as np
 
 from ar_markers_correction.core import landmark_init
@@ -7,6 +9,7 @@ from ar_markers_correction.core.landmark_init import LandmarkInitializer
 
 
 def _init(**kw):
+    kw.setdefault('init_min_fraction', 0.0)   # the agreement tests: no rate condition
     return LandmarkInitializer(landmark_init.OPTIONS.merge(kw))
 
 
@@ -67,7 +70,7 @@ def test_disagreement_drops_the_oldest_so_the_next_agreeing_sighting_adds():
     assert init.offer(0.0, 9, np.array([5.0, 5.0])) is False       # an outlier first
     assert init.offer(0.1, 9, np.array([1.0, 1.0])) is False
     assert init.offer(0.2, 9, np.array([1.02, 1.0])) is False      # [outlier, a, b] disagree
-    assert [s for s, _ in init.candidates[9]] == [0.1, 0.2]         # the outlier left
+    assert [s[0] for s in init.candidates[9]] == [0.1, 0.2]         # the outlier left
     assert init.offer(0.3, 9, np.array([1.0, 1.03])) is True        # [a, b, c] agree
 
 
@@ -144,3 +147,54 @@ def test_random_tight_clusters_are_added_and_spread_ones_are_not():
         init = _init(min_sightings=3, init_agreement=0.15)
         res = [init.offer(0.1 * k, trial, p) for k, p in enumerate(far)]
         assert res == [False, False, False]
+
+
+def test_rate_defaults_are_half_of_the_last_20_frames_and_25_cm():
+    init = LandmarkInitializer(landmark_init.OPTIONS.merge({}))
+    assert (init.window, init.need_in_window, init.exclusion) == (20, 10, 0.25)
+
+
+def _frames(init, seen_in, n, mid=7, xy=(1.0, 1.0)):
+    """Offer ``mid`` in the frames 1..n listed in ``seen_in``; the frames it was added in."""
+    added = []
+    for k in range(1, n + 1):
+        init.frame()
+        if k in seen_in and init.offer(0.1 * k, mid, np.array(xy)):
+            added.append(k)
+    return added
+
+
+def test_a_marker_seen_in_every_frame_is_added_at_the_fifth():
+    init = _init(init_min_fraction=0.5, init_window=10)
+    assert _frames(init, set(range(1, 11)), 10)[0] == 5
+
+
+def test_agreeing_sightings_in_few_frames_are_not_added():
+    # 4 agreeing sightings in every 10 frames (< 5): never, however long it goes on
+    init = _init(init_min_fraction=0.5, init_window=10)
+    assert _frames(init, set(k for k in range(1, 201) if k % 10 in (1, 2, 3, 4)), 200) == []
+    # the same id then seen in 5 of 10 frames: added at its fifth sighting in the window
+    init = _init(init_min_fraction=0.5, init_window=10)
+    assert _frames(init, {1, 3, 5, 7, 9}, 10) == [9]
+    assert _frames(_init(init_min_fraction=0.5, init_window=10), {1, 3, 5, 7, 11}, 12) == []
+
+
+def test_a_ten_percent_misread_stream_is_never_added():
+    # 10 of the last 20 frames: P(Binomial(20, 0.1) >= 10) = 7e-6 per frame (0.02 in this
+    # run); with 5 of 10 it is 1.6e-3 per frame: 5 additions expected in 3000 frames
+    rng = np.random.default_rng(3)
+    init = LandmarkInitializer(landmark_init.OPTIONS.merge({}))      # the defaults
+    seen = set(int(k) for k in np.nonzero(rng.random(3000) < 0.1)[0] + 1)
+    assert len(seen) > 250
+    assert _frames(init, seen, 3000) == []
+    assert _frames(_init(init_min_fraction=0.5, init_window=10), seen, 3000) != []
+
+
+def test_near_mapped_is_a_euclidean_distance_below_init_exclusion():
+    init = _init(init_exclusion=0.25)
+    mapped = [0.0, 0.0, 2.0, 1.0]
+    assert init.near_mapped(np.array([2.0 + 0.249, 1.0]), mapped) is True
+    assert init.near_mapped(np.array([2.0, 1.0 - 0.17]), mapped) is True
+    assert init.near_mapped(np.array([0.18, 0.18]), mapped) is False     # 0.2546 m
+    assert init.near_mapped(np.array([0.0, 0.0]), []) is False
+    assert _init(init_exclusion=0.0).near_mapped(np.array([0.0, 0.0]), mapped) is False

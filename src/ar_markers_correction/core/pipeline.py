@@ -58,7 +58,8 @@ DEFAULTS = OPTIONS.defaults()
 #: The pipeline's counters, in the order ``/diagnostics`` shows them.
 COUNTERS = ('odom', 'odom_stale', 'odom_non_finite', 'resets', 'frames', 'markers_stale',
             'markers_too_old', 'markers_unmatched', 'markers_non_finite', 'updates', 'gated',
-            'refused', 'landmarks_added', 'candidates_dropped', 'lost_robot_inflations')
+            'refused', 'landmarks_added', 'candidates_dropped', 'misreads_suspected',
+            'lost_robot_inflations')
 
 
 def merge_params(params=None):
@@ -214,6 +215,7 @@ class EkfSlamPipeline(object):
         self._counters['frames'] += 1
         inc = self.timeline.increment_to(stamp)
         self.slam.prediction(0.0, inc.get_x(), inc.get_P())
+        self.initializer.frame()
         known, fresh, sightings = self._sightings(markers)
         inflation = self._update(*known)
         for mid, xy, R in fresh:
@@ -263,7 +265,12 @@ class EkfSlamPipeline(object):
     def _candidate(self, stamp, mid, xy, R):
         """A sighting of an unmapped id: added by state augmentation once its sightings
         agree (:class:`landmark_init.LandmarkInitializer`)."""
-        if not self.initializer.offer(stamp, mid, se2_transform_point(self.slam.get_x(), xy)):
+        x = self.slam.get_x()
+        world = se2_transform_point(x, xy)
+        if self.initializer.near_mapped(world, x[3:]):
+            self._counters['misreads_suspected'] += 1
+            return
+        if not self.initializer.offer(stamp, mid, world):
             return
         if self.slam.state_augmentation(xy, R) is None:
             self._counters['refused'] += 1
