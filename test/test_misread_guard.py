@@ -72,14 +72,14 @@ def test_the_clean_run_maps_every_landmark_within_5_cm(clean):
 
 @pytest.mark.parametrize('relabel', [OTHER_LANDMARK, NOT_IN_WORLD],
                          ids=['another_landmarks_id', 'an_id_not_in_the_world'])
-def test_a_10_percent_misread_stream_leaves_map_and_pose_as_in_the_clean_run(run, clean,
-                                                                          relabel):
+def test_a_10_percent_misread_stream_leaves_map_and_pose_as_in_the_clean_run(
+        run, clean, relabel):
     frames, n = misread(run[3], relabel)
     assert n > 60
     pipe, (final, yaw, rmse, lm) = _run(run, frames)
     _, (final0, yaw0, rmse0, lm0) = clean
     assert sorted(lm) == sorted(lm0)                 # no landmark added, none lost
-    for mid in lm0:                                  # each within 1 cm of the clean estimate's error
+    for mid in lm0:                # each error within 1 cm of the clean run's
         assert abs(lm[mid] - lm0[mid]) < 0.01, (mid, lm[mid], lm0[mid])
     assert abs(final - final0) < 0.01 and abs(rmse - rmse0) < 0.01 and abs(yaw - yaw0) < 0.01
     c = pipe.counters()
