@@ -97,8 +97,8 @@ def test_collector_writes_the_thesis_file(tmp_path):
     row = c.write(path, 1.2, 2.0)
     with open(path) as f:
         lines = f.read().splitlines()
-    assert lines[0].split('\t')[:3] == ['xReal', 'zReal', 'x']
-    assert lines[2].split('\t')[:2] == ['1.2', '2']
+    assert lines[0] == 'xReal,zReal,x_mean,x_stdev,z_mean,z_stdev'
+    assert lines[1].split(',')[:2] == ['1.2', '2']
     back = read_measurement_file(path)
     assert back == row
     assert back.x_mean == pytest.approx(1.26) and back.z_stdev == pytest.approx(

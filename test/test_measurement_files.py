@@ -1,6 +1,8 @@
 """Unit tests of the thesis' measurement files and calibration tables
 (ar_markers_correction.calibration.measurement_files), no ROS."""
 
+import csv
+import io
 import os
 
 import numpy as np
@@ -57,10 +59,11 @@ def test_measurement_file_round_trip(tmp_path):
     path = tmp_path / (measurement_name(1.2, 2.0) + '.csv')
     row = write_measurement_file(str(path), 1.2, 2.0, xs, zs)
     assert row.x_stdev == pytest.approx(np.std(xs, ddof=1), rel=1e-15)
-    text = path.read_text().splitlines()
-    assert text[0].split() == ['xReal', 'zReal', 'x', 'z']
-    assert text[1] == '\t\tmean\tstdev\tmean\tstdev'
-    assert text[2].split('\t')[:2] == ['1.2', '2']
+    text = path.read_text()
+    rows = list(csv.reader(io.StringIO(text)))          # a real CSV, the header of the docs
+    assert rows[0] == ['xReal', 'zReal', 'x_mean', 'x_stdev', 'z_mean', 'z_stdev']
+    assert len(rows) == 2 and rows[1][:2] == ['1.2', '2']
+    assert [float(v) for v in rows[1][2:]] == list(row[2:])
     assert read_measurement_file(str(path)) == row
     assert read_measurement_dir(str(tmp_path)) == [row]
 

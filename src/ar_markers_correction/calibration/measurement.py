@@ -2,7 +2,8 @@
 
 The thesis' measuring script subscribes to ``/ar_detector/ar_markers``, keeps the
 x and z of marker 16 until it has 100 readings, and writes one measurement file
-(Figure 9.15: ``xReal zReal x_mean x_stdev z_mean z_stdev``) named after the true
+(Figure 9.15; we write it as CSV with the header ``xReal,zReal,x_mean,x_stdev,z_mean,z_stdev``,
+:mod:`measurement_files`) named after the true
 position (``1-2_2.csv`` for x = 1.2 m, z = 2 m).  This module is that script's
 logic without ROS: :class:`MarkerCollector` filters and counts the readings,
 :meth:`MarkerCollector.statistics` summarises them and

@@ -5,14 +5,15 @@ Figure 9.17) holds rows ``real_x real_z meas_x meas_z`` (m).
 
 Measurement files (thesis Figure 9.15)
 --------------------------------------
-One tab-separated file per marker position, named ``<xReal>_<zReal>`` with
-``-`` as the decimal point (``1-2_2`` is x = 1.2 m, z = 2 m), holding two
-header lines and one data row::
+One file per marker position, named ``<xReal>_<zReal>.csv`` with ``-`` as the
+decimal point (``1-2_2.csv`` is x = 1.2 m, z = 2 m). We write a comma-separated
+file with one header line and one data row::
 
-    xReal<TAB>zReal<TAB>x<TAB><TAB>z
-    <TAB><TAB>mean<TAB>stdev<TAB>mean<TAB>stdev
-    1.2<TAB>2<TAB>1.259745<TAB>0.002552<TAB>2.133567<TAB>0.004443
+    xReal,zReal,x_mean,x_stdev,z_mean,z_stdev
+    1.2,2,1.259745,0.002552,2.133567,0.004443
 
+and read that as well as the thesis' own tab-separated layout (two header lines,
+``xReal zReal x _ z _`` and ``_ _ mean stdev mean stdev``, then the row).
 The thesis only measured the right half (x >= 0), so its names never needed
 a minus sign.  Our rule for a name field: an optional leading ``-`` is a
 minus sign, then the integer digits, then optionally one ``-`` (or ``.``)
@@ -35,6 +36,8 @@ __all__ = [
     'read_calibration_table', 'write_calibration_table',
 ]
 
+#: The header line of the measurement files we write (the columns of :class:`MeasurementRow`).
+MEASUREMENT_HEADER = ('xReal', 'zReal', 'x_mean', 'x_stdev', 'z_mean', 'z_stdev')
 #: One measurement file (thesis Figure 9.15), metres.
 MeasurementRow = collections.namedtuple('MeasurementRow', [
     'x_real', 'z_real', 'x_mean', 'x_stdev', 'z_mean', 'z_stdev'])
@@ -118,7 +121,8 @@ def measurement_name(x_real, z_real):
 
 
 def write_measurement_file(path, x_real, z_real, xs, zs):
-    """Write one measurement file (thesis Figure 9.15) from the raw readings.
+    """Write one measurement file (thesis Figure 9.15, as CSV: the module docstring) from the
+    raw readings.
 
     Parameters
     ----------
@@ -148,10 +152,9 @@ def write_measurement_file(path, x_real, z_real, xs, zs):
                          float(np.mean(xs)), float(np.std(xs, ddof=1)),
                          float(np.mean(zs)), float(np.std(zs, ddof=1)))
     with open(os.fspath(path), 'w') as f:
-        f.write('xReal\tzReal\tx\t\tz\t\n')
-        f.write('\t\tmean\tstdev\tmean\tstdev\n')
-        f.write('\t'.join([_format_real(x_real), _format_real(z_real)]
-                          + [repr(v) for v in row[2:]]) + '\n')
+        f.write(','.join(MEASUREMENT_HEADER) + '\n')
+        f.write(','.join([_format_real(x_real), _format_real(z_real)]
+                         + [repr(v) for v in row[2:]]) + '\n')
     return row
 
 
@@ -165,8 +168,8 @@ def read_measurement_file(path):
     Parameters
     ----------
     path : str or os.PathLike
-        Tab- (or space-) separated file: the two header lines, then one row
-        ``xReal zReal x_mean x_stdev z_mean z_stdev``.
+        Comma-, tab- or space-separated file: a header (our one line or the thesis'
+        two), then one row ``xReal zReal x_mean x_stdev z_mean z_stdev``.
 
     Returns
     -------
@@ -182,7 +185,7 @@ def read_measurement_file(path):
     rows = []
     with open(path) as f:
         for lineno, line in enumerate(f, 1):
-            tokens = line.split()
+            tokens = [t for t in re.split(r'[,\s]+', line) if t]
             if not tokens or _is_header(tokens):
                 continue
             if len(tokens) != 6:

@@ -12,7 +12,8 @@ Command-line options (``measure_marker --help``)
 -----------------------------------------------
 NAME : the true position as the thesis names its files, ``<x>_<z>`` with ``-`` for the
     decimal point (``1-2_2``; ``-1-2_2`` for x = -1.2 m), optionally with a directory; the
-    file written is ``NAME.csv``.  Or ``--x X --z Z`` (m) and ``--out-dir``.
+    file written is ``NAME.csv`` (CSV, header ``xReal,zReal,x_mean,x_stdev,z_mean,z_stdev``).
+    Or ``--x X --z Z`` (m) and ``--out-dir``.
 --id : int, 16      ArUco id to measure (the thesis used 16).
 -n, --count : int, 100      readings to collect (one per image).
 --timeout : float, 60       seconds (wall clock) to wait on the live topic before giving up.
@@ -231,8 +232,8 @@ def main(argv=None):
     if not collector.done and _incomplete(args, collector, frames, source):
         return 1
     row = collector.write(path, x_real, z_real)
-    print('xReal\tzReal\tx_mean\tx_stdev\tz_mean\tz_stdev')
-    print('%g\t%g\t%.6f\t%.6f\t%.6f\t%.6f' % tuple(row))
+    print('xReal,zReal,x_mean,x_stdev,z_mean,z_stdev')
+    print('%g,%g,%.6f,%.6f,%.6f,%.6f' % tuple(row))
     print('measure_marker: wrote %s' % path)
     if args.table:
         append_table_row(args.table, row)

@@ -176,18 +176,25 @@ def replay(in_bag, out_bag, launch_args=None, rate=1.0, log_dir=None, progress=N
     return {'wall_time': time.time() - t_start, 'logs': log_dir}
 
 
-def progress_bar(label, width=30, stream=sys.stdout):
-    """A callable(fraction) drawing ``label [#####.....]  42 %`` on one line."""
+def progress_bar(label, width=30, stream=sys.stdout, step=25):
+    """A callable(fraction) drawing ``label [#####.....]  42 %`` on one line of a terminal;
+    when ``stream`` is not a terminal (a log, a pipe) it writes a plain line ``label: 50 %``
+    every ``step`` per cent instead (no carriage returns filling the log)."""
     state = {'last': -1}
+    tty = bool(getattr(stream, 'isatty', lambda: False)())
 
     def draw(frac):
         pct = int(round(100 * frac))
-        if pct == state['last']:
+        if pct == state['last'] or (not tty and pct // step == state['last'] // step
+                                    and pct < 100):
             return
         state['last'] = pct
-        n = int(round(width * frac))
-        stream.write('\r  %-28s [%s%s] %3d %%' % (label, '#' * n, '.' * (width - n), pct))
-        if pct >= 100:
-            stream.write('\n')
+        if not tty:
+            stream.write('  %s: %d %%\n' % (label, pct))
+        else:
+            n = int(round(width * frac))
+            stream.write('\r  %-28s [%s%s] %3d %%' % (label, '#' * n, '.' * (width - n), pct))
+            if pct >= 100:
+                stream.write('\n')
         stream.flush()
     return draw
