@@ -25,19 +25,21 @@
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>tf2_ros</exec_depend>
-  <exec_depend>tf2_geometry_msgs</exec_depend>
   <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>rosbag</exec_depend>
   <exec_depend>roslaunch</exec_depend>
   <exec_depend>rviz</exec_depend>
-  <exec_depend>cv_bridge</exec_depend>
   <!-- the RealSense driver, used only with corrector.launch realsense:=true (docs/realsense.md) -->
   <exec_depend>realsense2_camera</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <!-- the practice grader reads the student's notebook (scripts/grade_practice) -->
+  <exec_depend>python3-nbformat</exec_depend>
+  <!-- the tools generate the messages themselves in a clone without a workspace -->
+  <exec_depend>genpy</exec_depend>
 
   <test_depend>rostest</test_depend>
   <test_depend>python3-pytest</test_depend>

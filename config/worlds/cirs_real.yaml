@@ -102,3 +102,10 @@ noise:
 rates:
   odom_hz: 50                     # Kobuki /odom
   detection_hz: 15                # ArUco detector output
+
+# What the corrector and the EKF use on this world's detections (run_offline --world; the
+# bundled runs of make demo, ar_markers_correction.datasets.bundled): the calibration (bias
+# surfaces and σ model) and the EKF overrides of a simulated camera. Paths relative to this file.
+corrector:
+  calibration_file: ../calibration_thesis.yaml
+  ekf_params: ../ekf_sim.yaml

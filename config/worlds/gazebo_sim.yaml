@@ -97,3 +97,10 @@ noise:
 rates:
   odom_hz: 50
   detection_hz: 15
+
+# What the corrector and the EKF use on this world's detections (run_offline --world; the
+# bundled runs of make demo, ar_markers_correction.datasets.bundled): the calibration (bias
+# surfaces and σ model) and the EKF overrides of a simulated camera. Paths relative to this file.
+corrector:
+  calibration_file: ../calibration_gazebo.yaml
+  ekf_params: ../ekf_sim.yaml

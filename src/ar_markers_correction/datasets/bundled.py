@@ -53,3 +53,22 @@ def ekf_sim_params():
     import yaml
     with open(path(EKF_SIM_PARAMS)) as f:
         return yaml.safe_load(f) or {}
+
+
+def world_settings(world_path):
+    """What a tool given the world file ``world_path`` runs with: ``{'accepted_ids': [...],
+    'calibration_file': path or '', 'ekf_params': dict}`` from the world's ``accepted_ids``
+    and its ``corrector`` section (paths relative to the world file; absent: '' and {})."""
+    import yaml
+    from ar_markers_correction.sim.world import load_world
+    world = load_world(world_path)
+    with open(world_path) as f:
+        section = (yaml.safe_load(f) or {}).get('corrector') or {}
+    base = os.path.dirname(os.path.abspath(world_path))
+    out = {'accepted_ids': list(world.accepted_ids), 'calibration_file': '', 'ekf_params': {}}
+    if section.get('calibration_file'):
+        out['calibration_file'] = os.path.join(base, section['calibration_file'])
+    if section.get('ekf_params'):
+        with open(os.path.join(base, section['ekf_params'])) as f:
+            out['ekf_params'] = yaml.safe_load(f) or {}
+    return out
