@@ -139,23 +139,31 @@ def plot_run(run, report=None, path='plot.png', title=None, probability=0.95):
     str
         ``path``.
     """
+    run_figure(run, report, title, probability).savefig(path, bbox_inches='tight')
+    return path
+
+
+def run_figure(run, report=None, title=None, probability=0.95):
+    """The matplotlib Figure of :func:`plot_run` (Agg canvas); the legend sits beside the
+    axes, so it never hides a marker, and each id is written once (at its landmark, or at
+    the true marker when it was not found)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
-    fig = Figure(figsize=(8.0, 7.5), dpi=110)
+    fig = Figure(figsize=(10.5, 7.5), dpi=110)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)
     _plot_tracks(ax, run)
-    _plot_true_markers(ax, run.get('truth_map'))
-    _plot_landmarks(ax, run.get('map'), probability)
+    est_map = run.get('map') or {}
+    _plot_true_markers(ax, run.get('truth_map'), set(est_map))
+    _plot_landmarks(ax, est_map, probability)
     ax.set_aspect('equal', adjustable='datalim')
     ax.grid(True, alpha=0.3)
     ax.set_xlabel('x (m)')
     ax.set_ylabel('y (m)')
     ax.set_title(_plot_title(run, report) if title is None else title, fontsize=9)
-    ax.legend(loc='best', fontsize=8, framealpha=0.8)
+    ax.legend(loc='upper left', bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, fontsize=8)
     fig.tight_layout()
-    fig.savefig(path)
-    return path
+    return fig
 
 
 def _plot_tracks(ax, run):
@@ -173,8 +181,9 @@ def _plot_tracks(ax, run):
         ax.plot(truth['poses'][0, 0], truth['poses'][0, 1], 'o', color='k', ms=6, label='start')
 
 
-def _plot_true_markers(ax, true_map):
-    """The true markers (``{id: position}``, may be None or empty) with their ids."""
+def _plot_true_markers(ax, true_map, found=()):
+    """The true markers (``{id: position}``, may be None or empty) with the ids of those not
+    in ``found`` (the found ones are labelled at their landmark)."""
     if not true_map:
         return
     ids = sorted(true_map)
@@ -182,8 +191,9 @@ def _plot_true_markers(ax, true_map):
     ax.plot(xy[:, 0], xy[:, 1], 's', color='k', mfc='none', ms=9, mew=1.5,
             label='true markers')
     for i, (x, y) in zip(ids, xy):
-        ax.annotate(str(i), (x, y), xytext=(6, -12), textcoords='offset points',
-                    fontsize=8, color='k')
+        if i not in found:
+            ax.annotate(str(i), (x, y), xytext=(6, -12), textcoords='offset points',
+                        fontsize=8, color='k')
 
 
 def _plot_landmarks(ax, est_map, probability):
@@ -207,8 +217,9 @@ def _plot_landmarks(ax, est_map, probability):
 
 
 def _plot_title(run, report):
-    """The bag's name and, per trajectory of ``report``, its raw and aligned ATE."""
-    title = os.path.basename(run.get('path') or '')
+    """The run's ``label`` (default: the bag's name) and, per trajectory of ``report``, its
+    raw and aligned ATE."""
+    title = run.get('label') or os.path.basename(run.get('path') or '')
     parts = []
     for name in ('estimate', 'odom'):
         c = (report or {}).get('trajectories', {}).get(name)

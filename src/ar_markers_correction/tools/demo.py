@@ -95,7 +95,8 @@ def replay_run(run, bag, world, mount, variant, out_dir, rate, rviz, duration):
 def evaluate(out_bag, rdir, world_path):
     """The evaluation report of a replay's recording (report, TUM files and plot in ``rdir``)."""
     from ar_markers_correction.tools.evaluate import evaluate_bag
-    return evaluate_bag(out_bag, world=world_path, out_dir=rdir, plot=True)
+    label = '/'.join(os.path.normpath(rdir).split(os.sep)[-2:])   # <run>/<setting>
+    return evaluate_bag(out_bag, world=world_path, out_dir=rdir, plot=True, label=label)
 
 
 def smooth_run(run, bag, world, mount, out_dir):

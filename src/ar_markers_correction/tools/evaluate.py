@@ -121,10 +121,11 @@ def evaluate_bag(path, truth_topic=DEFAULT_TOPICS['truth'],
                  estimate_topic=DEFAULT_TOPICS['estimate'], odom_topic=DEFAULT_TOPICS['odom'],
                  map_topic=DEFAULT_TOPICS['map'], world=None, truth_map_topic=None,
                  out_dir=None, plot=True, max_gap=DEFAULT_MAX_GAP, rpe_delta_s=1.0,
-                 rpe_delta_m=1.0, probability=0.95):
+                 rpe_delta_m=1.0, probability=0.95, label=None):
     """Load, evaluate and (with ``out_dir``) write the report, TUM files and plot of a bag.
 
     Parameters are those of :func:`load_run` and of :func:`evaluation.evaluate_run`;
+    ``label`` names the run in the plot's title (default: the bag's file name);
     ``out_dir`` gets ``report.json``, ``trajectory_{estimate,truth,odom}.tum`` and, with
     ``plot``, ``plot.png`` (:func:`outputs.write_outputs`).
 
@@ -137,6 +138,8 @@ def evaluate_bag(path, truth_topic=DEFAULT_TOPICS['truth'],
     run = load_run(path, truth_topic, estimate_topic, odom_topic, map_topic, world,
                    truth_map_topic)
     report = evaluate_run(run, max_gap, rpe_delta_s, rpe_delta_m, probability)
+    if label:
+        run['label'] = label
     if out_dir is not None:
         report['outputs'] = write_outputs(run, report, out_dir, plot)
     return report
