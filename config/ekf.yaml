@@ -46,8 +46,8 @@ measurement_cov_frame: base               # the corrector's σx, σy along base_
 min_sightings: 3                          # sightings before a new landmark enters the map
 init_agreement: 0.15                      # m, those sightings must lie this close to their median
 candidate_timeout: 2.0                    # s, a candidate not seen for this long is forgotten
-init_window: 20                           # frames over which a candidate's sighting rate is judged
-init_min_fraction: 0.5                    # seen in this fraction of the last init_window frames (0 = any rate)
+init_window: 7                            # frames over which a candidate's sighting rate is judged
+init_min_fraction: 0.85                   # seen in this fraction of the last init_window frames (0 = any rate)
 init_exclusion: 0.25                      # m, a candidate sighting this close to a mapped landmark is a misread
 # -- timing
 reset_jump: 1.0                           # s, odometry jumping backwards by more than this resets the filter

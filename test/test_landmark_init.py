@@ -149,9 +149,9 @@ def test_random_tight_clusters_are_added_and_spread_ones_are_not():
         assert res == [False, False, False]
 
 
-def test_rate_defaults_are_half_of_the_last_20_frames_and_25_cm():
+def test_rate_defaults_are_6_of_the_last_7_frames_and_25_cm():
     init = LandmarkInitializer(landmark_init.OPTIONS.merge({}))
-    assert (init.window, init.need_in_window, init.exclusion) == (20, 10, 0.25)
+    assert (init.window, init.need_in_window, init.exclusion) == (7, 6, 0.25)
 
 
 def _frames(init, seen_in, n, mid=7, xy=(1.0, 1.0)):
@@ -180,7 +180,7 @@ def test_agreeing_sightings_in_few_frames_are_not_added():
 
 
 def test_a_ten_percent_misread_stream_is_never_added():
-    # 10 of the last 20 frames: P(Binomial(20, 0.1) >= 10) = 7e-6 per frame (0.02 in this
+    # 6 of the last 7 frames: P(Binomial(7, 0.1) >= 6) = 6.4e-6 per frame (0.02 in this
     # run); with 5 of 10 it is 1.6e-3 per frame: 5 additions expected in 3000 frames
     rng = np.random.default_rng(3)
     init = LandmarkInitializer(landmark_init.OPTIONS.merge({}))      # the defaults

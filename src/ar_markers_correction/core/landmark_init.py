@@ -30,9 +30,9 @@ OPTIONS = OptionTable('landmark initialisation', [
            group='landmark initialisation'),
     option('candidate_timeout', 2.0, 's, a candidate not seen for this long is forgotten',
            group='landmark initialisation'),
-    option('init_window', 20, 'frames over which a candidate\'s sighting rate is judged',
+    option('init_window', 7, 'frames over which a candidate\'s sighting rate is judged',
            group='landmark initialisation'),
-    option('init_min_fraction', 0.5, 'a candidate must be seen in this fraction of the last '
+    option('init_min_fraction', 0.85, 'a candidate must be seen in this fraction of the last '
            'init_window frames (0 = any rate)', group='landmark initialisation'),
     option('init_exclusion', 0.25, 'm, a candidate sighting this close to a mapped landmark is '
            'a misread of it (0 = off)', group='landmark initialisation'),
