@@ -160,3 +160,23 @@ def test_practice_run_and_run_filters():
     assert res['ate'] < 0.05, res['ate']
     assert set(res['landmarks']) <= set(int(i) for i in data.marker_ids)
     assert len(res['landmarks']) >= 3
+
+
+def test_the_run_check_bounds_the_nees(tmp_path):
+    # the package's filters with a covariance reported half as large: same ATE, NEES doubled
+    student = tmp_path / 'overconfident.py'
+    student.write_text(textwrap.dedent('''\
+        from ar_markers_correction.filters import (ExtendedKalmanFilter, TurtlebotVelocityEkf,
+                                                   VelocityIntegrator)
+        from ar_markers_correction.filters import TurtlebotEkfSlam as _Slam
+
+
+        class TurtlebotEkfSlam(_Slam):
+            def get_P(self):
+                return 0.5 * _Slam.get_P(self)
+        '''))
+    report = grade_file(str(student))
+    run = [r for r in report.results if 'simulated run' in r.name][0]
+    assert not run.passed and 'NEES' in run.message, run.message
+    ref = [r for r in grade_file(REFERENCE).results if 'simulated run' in r.name][0]
+    assert ref.passed and 'pose NEES' in ref.message, ref.message

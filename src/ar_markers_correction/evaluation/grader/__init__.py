@@ -19,7 +19,9 @@ implementation, :mod:`ar_markers_correction.filters`, on seeded random inputs:
 * a whole simulated run (world ``cirs_real``, 30 s): the student's classes in
   :class:`~ar_markers_correction.core.pipeline.EkfSlamPipeline`; it passes when its
   absolute trajectory error (ATE, RMS of the position error) is at most
-  ``RUN_ATE_FACTOR`` times the reference run's plus ``RUN_ATE_MARGIN``.
+  ``RUN_ATE_FACTOR`` times the reference run's plus ``RUN_ATE_MARGIN`` and its mean pose
+  NEES is within a factor ``RUN_NEES_FACTOR`` of the reference run's (a wrong covariance
+  can keep the ATE).
 
 Each check says PASS or FAIL; a failure names the first wrong number, where it is (array
 index) and the expected value.  Exceptions, ``None`` returns and wrong shapes are failures,

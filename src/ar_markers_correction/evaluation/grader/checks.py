@@ -22,6 +22,9 @@ from ar_markers_correction.evaluation.grader.simulated_run import (
 #: The whole-run check passes when ATE <= RUN_ATE_FACTOR * reference ATE + RUN_ATE_MARGIN.
 RUN_ATE_FACTOR = 1.2
 RUN_ATE_MARGIN = 0.005          # m
+#: ... and its mean pose NEES lies within RUN_NEES_FACTOR of the reference run's, both ways (a
+#: filter can match the ATE with a wrong covariance: without K R K^T the NEES was 1.45 vs 1.08)
+RUN_NEES_FACTOR = 1.25
 
 
 class Context(object):
@@ -389,6 +392,12 @@ def _check_run(ctx):
                '%d updates (reference %d)' % (got, ref['ate'], limit, len(res['landmarks']),
                                               len(ref['landmarks']), res['counters']['updates'],
                                               ref['counters']['updates']))
+    lo, hi = ref['nees'] / RUN_NEES_FACTOR, ref['nees'] * RUN_NEES_FACTOR
+    summary += ('; pose NEES %.2f, reference %.2f (limits %.2f .. %.2f)'
+                % (res['nees'], ref['nees'], lo, hi))
     if not got <= limit:     # also catches nan
         raise CheckFailure(summary)
+    if not lo <= res['nees'] <= hi:
+        raise CheckFailure(summary + ': the covariance does not match the errors (check the '
+                           'covariance updates: Q, the Joseph form, augmentation)')
     return summary

@@ -14,6 +14,7 @@ from ar_markers_correction.core.odom_noise import NoisyOdometry
 from ar_markers_correction.core.pipeline import EkfSlamPipeline
 from ar_markers_correction.evaluation.errors import ate
 from ar_markers_correction.evaluation.grader.load import CLASS_NAMES, CheckTimeout
+from ar_markers_correction.filters.angles import wrap_angle
 from ar_markers_correction.paths import SOURCE_ROOT
 from ar_markers_correction.sim.simulator import simulate
 from ar_markers_correction.sim.world import load_world
@@ -163,7 +164,19 @@ def run_filters(data, filter_classes=None, params=None, deadline=None):
     pose = np.array(poses)
     err = ate(pose, data.truth)['rmse'] if np.all(np.isfinite(pose)) else float('nan')
     return {'t': data.t, 'pose': pose, 'cov': np.array(covs), 'landmarks': pipe.landmarks(),
-            'counters': dict(pipe.counters()), 'ate': float(err)}
+            'counters': dict(pipe.counters()), 'ate': float(err),
+            'nees': mean_nees(pose, np.array(covs), data.truth)}
+
+
+def mean_nees(pose, cov, truth):
+    """Mean over the run of the pose NEES ``e^T P^-1 e`` (3 dof, yaw error wrapped); nan when
+    a pose or covariance is not finite or a covariance is singular."""
+    e = np.asarray(pose, dtype=float) - np.asarray(truth, dtype=float)
+    e[:, 2] = wrap_angle(e[:, 2])
+    try:
+        return float(np.mean([ek.dot(np.linalg.solve(Pk, ek)) for ek, Pk in zip(e, cov)]))
+    except (np.linalg.LinAlgError, ValueError):
+        return float('nan')
 
 
 _REFERENCE_RUNS = {}
