@@ -59,7 +59,8 @@ DEFAULTS = OPTIONS.defaults()
 #: The pipeline's counters, in the order ``/diagnostics`` shows them.
 COUNTERS = ('odom', 'odom_stale', 'odom_non_finite', 'resets', 'frames', 'markers_stale',
             'markers_too_old', 'markers_unmatched', 'markers_non_finite', 'updates', 'gated',
-            'refused', 'landmarks_added', 'candidates_dropped', 'lost_robot_inflations',
+            'refused', 'landmarks_added', 'candidates_dropped', 'misreads_suspected',
+            'lost_robot_inflations',
             'odom_implausible', 'odom_zero_stamp', 'odom_future', 'odom_bad_origin',
             'markers_zero_stamp', 'markers_future', 'markers_implausible', 'markers_cut'
             ) + localization.COUNTERS
@@ -182,7 +183,7 @@ class EkfSlamPipeline(object):
         if self.timeline.t_odom is None:
             self._pending_pose = (pose, cov)
             return
-        self._step(self.timeline.t_integrated, ())     # the filter up to now, no sighting
+        self._step(self.timeline.t_integrated, (), camera=False)   # the filter up to now
         if self.localizer is not None:
             self.localizer.set_pose(pose, cov, 'pose set from outside')
             return
@@ -327,9 +328,12 @@ class EkfSlamPipeline(object):
         self._step(stamp, markers)
         return Status.OK
 
-    def _step(self, stamp, markers):
-        """Predict the filter to ``stamp`` and update it with ``markers``."""
+    def _step(self, stamp, markers, camera=True):
+        """Predict the filter to ``stamp`` and update it with ``markers`` (``camera``: a
+        camera frame, which the new-landmark rules count; False for :meth:`set_pose`)."""
         inc = self.timeline.increment_to(stamp)
+        if camera:
+            self.initializer.frame()
         known, fresh, sightings = self._sightings(markers)
         if self.localizer is not None:
             self._count(self.localizer.on_frame(stamp, inc.get_x(), inc.get_P(), known))
@@ -403,7 +407,12 @@ class EkfSlamPipeline(object):
     def _candidate(self, stamp, mid, xy, R):
         """A sighting of an unmapped id: added by state augmentation once its sightings
         agree (:class:`landmark_init.LandmarkInitializer`)."""
-        if not self.initializer.offer(stamp, mid, se2_transform_point(self.slam.get_x(), xy)):
+        x = self.slam.get_x()
+        world = se2_transform_point(x, xy)
+        if self.initializer.near_mapped(world, x[3:]):
+            self._counters['misreads_suspected'] += 1
+            return
+        if not self.initializer.offer(stamp, mid, world):
             return
         if self.slam.state_augmentation(xy, R) is None:
             self._counters['refused'] += 1

@@ -81,7 +81,7 @@ def replay_run(run, bag, world, mount, variant, out_dir, rate, rviz, duration):
     os.makedirs(rdir, exist_ok=True)
     out_bag = os.path.join(rdir, 'output.bag')
     args = dict(mount)
-    args.update({'seed': run['noise_seed'], 'correction': 'true' if correction else 'false',
+    args.update({'noise_seed': run['noise_seed'], 'correction': 'true' if correction else 'false',
                  'calibration_file': os.path.join(ROOT, calibration),
                  'ekf_params': os.path.join(ROOT, EKF_SIM_PARAMS),
                  'accepted_ids': '[%s]' % ', '.join(str(i) for i in world.accepted_ids),
@@ -95,7 +95,8 @@ def replay_run(run, bag, world, mount, variant, out_dir, rate, rviz, duration):
 def evaluate(out_bag, rdir, world_path):
     """The evaluation report of a replay's recording (report, TUM files and plot in ``rdir``)."""
     from ar_markers_correction.tools.evaluate import evaluate_bag
-    return evaluate_bag(out_bag, world=world_path, out_dir=rdir, plot=True)
+    label = '/'.join(os.path.normpath(rdir).split(os.sep)[-2:])   # <run>/<setting>
+    return evaluate_bag(out_bag, world=world_path, out_dir=rdir, plot=True, label=label)
 
 
 def smooth_run(run, bag, world, mount, out_dir):
