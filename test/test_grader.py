@@ -33,6 +33,7 @@ H_ROW_OLD = 'H_c = np.array([[-c, -sn, -sn * dlx + c * dly, c, sn],'
 H_ROW_BUG = 'H_c = np.array([[-c, -sn, -sn * dlx + c * dly, c, -sn],'
 H_DEPENDENT = {'TurtlebotEkfSlam: calculate_H',
                'TurtlebotEkfSlam: update (a compatible landmark)',
+               'TurtlebotEkfSlam: update wraps the robot angle',
                'Whole run: EKF-SLAM on the simulated run'}
 
 
@@ -42,22 +43,23 @@ def run_main(argv):
     return rc, out.getvalue()
 
 
-def buggy_copy(tmp_path, old, new):
+def buggy_copy(tmp_path, old, new, module='slam.py'):
     """A student file re-exporting a copy of the package's filters with one substitution."""
-    pkg = tmp_path / 'buggy_filters'
+    name = 'buggy_filters_%s' % ''.join(c for c in tmp_path.name if c.isalnum())
+    pkg = tmp_path / name          # a name per copy: Python caches imported packages by name
     shutil.copytree(os.path.dirname(filters.__file__), str(pkg),
                     ignore=shutil.ignore_patterns('__pycache__'))
-    slam = pkg / 'slam.py'
+    slam = pkg / module
     src = slam.read_text()
-    assert src.count(old) == 1, 'the seeded bug no longer matches slam.py'
+    assert src.count(old) == 1, 'the seeded bug no longer matches %s' % module
     slam.write_text(src.replace(old, new))
     student = tmp_path / 'student.py'
     student.write_text(textwrap.dedent('''\
         import os, sys
         sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-        from buggy_filters import (ExtendedKalmanFilter, TurtlebotEkfSlam,
-                                   TurtlebotVelocityEkf, VelocityIntegrator)
-        '''))
+        from %s import (ExtendedKalmanFilter, TurtlebotEkfSlam,
+                        TurtlebotVelocityEkf, VelocityIntegrator)
+        ''' % name))
     return str(student)
 
 
@@ -95,6 +97,7 @@ def test_seeded_bug_fails_exactly_the_checks_that_depend_on_it(tmp_path):
     # the first wrong number of H, its index and the expected value
     line = [ln for ln in text.splitlines() if 'FAIL  calculate_H' in ln][0]
     assert 'calculate_H(...)[0, 6] = ' in line and ', expected -' in line, line
+    assert "column 6 is landmark 1's y" in line, line          # H of landmark s = 1
     run_line = [ln for ln in text.splitlines() if 'simulated run' in ln][0]
     assert 'ATE' in run_line and 'reference' in run_line
 
@@ -180,3 +183,26 @@ def test_the_run_check_bounds_the_nees(tmp_path):
     assert not run.passed and 'NEES' in run.message, run.message
     ref = [r for r in grade_file(REFERENCE).results if 'simulated run' in r.name][0]
     assert ref.passed and 'pose NEES' in ref.message, ref.message
+
+
+def failures(report):
+    return dict(('%s: %s' % (r.section, r.name), r.message) for r in report.results
+                if not r.passed)
+
+
+def test_a_missing_wrap_after_the_update_is_named(tmp_path):
+    student = buggy_copy(tmp_path, 'x_new = self._wrap_state(x + K.dot(z))',
+                         'x_new = x + K.dot(z)')
+    failed = failures(grade_file(student))
+    msg = failed['TurtlebotEkfSlam: update wraps the robot angle']
+    assert 'after the update' in msg and 'wrap' in msg, msg
+
+
+def test_a_missing_joseph_term_is_named(tmp_path):
+    student = buggy_copy(tmp_path, 'P_new = _symmetrize(I_KH.dot(self.P).dot(I_KH.T) + '
+                                   'K.dot(R).dot(K.T))',
+                         'P_new = _symmetrize(I_KH.dot(self.P).dot(I_KH.T))', module='ekf.py')
+    failed = failures(grade_file(student))
+    msg = [m for k, m in failed.items() if k.startswith('ExtendedKalmanFilter')
+           and k.endswith(': update')][0]
+    assert 'K R K^T' in msg and 'Joseph' in msg, msg

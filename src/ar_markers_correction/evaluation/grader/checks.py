@@ -15,7 +15,8 @@ from ar_markers_correction.evaluation.grader.compare import CheckFailure, accept
 from ar_markers_correction.evaluation.grader.load import (
     CLASS_NAMES, CheckTimeout, describe_exception)
 from ar_markers_correction.evaluation.grader.probes import (
-    innovation, jacobians_after_f_hint, probe_class, probe_h, slam_state, spd)
+    innovation, jacobians_after_f_hint, joseph_hint, landmark_column_hint, probe_class,
+    probe_h, slam_state, spd)
 from ar_markers_correction.evaluation.grader.simulated_run import (
     practice_run, reference_run, run_filters)
 
@@ -133,10 +134,14 @@ def _check_generic_update(ctx):
     s, r, x, P = _generic_pair(ctx, rng)
     R = spd(rng, 2, 0.01)
     y = probe_h(r) + 0.05 * rng.randn(2)
+    before = copy.deepcopy(r)
     got = s.update(y.copy(), R.copy())
     r.update(y.copy(), R.copy())
     expect('x', s.x, r.x, angles=[2], initial=x)
-    expect('P', s.P, r.P, initial=P)
+    try:
+        expect('P', s.P, r.P, initial=P)
+    except CheckFailure as e:
+        raise CheckFailure(str(e) + joseph_hint(s.P, before, R))
     if not accepted(got, 'update'):
         raise CheckFailure('update applied the measurement but returned False')
 
@@ -190,6 +195,8 @@ def _hook_hint(cname, hook, got, s, r, args):
             alt = r.calculate_A(*args).dot(r.x) + r.calculate_B(*args).dot(args[1])
             if np.allclose(g, alt):
                 return '; that is A x + B u: this model is f = x + B u'
+        if cname == 'TurtlebotEkfSlam' and hook == 'calculate_H':
+            return landmark_column_hint(g, r.calculate_H(*args))
         if cname == 'TurtlebotEkfSlam' and hook == 'calculate_A' and g.ndim == 2 \
                 and g.shape[0] > 4 and g[-1, -2] == 1.0:
             return ('; the thesis prints the last row of A as "... 1 1", a typo: the landmark '
@@ -329,12 +336,35 @@ def _check_slam_update(ctx):
     s, r, x, P = _slam_pair(ctx, rng)
     R = np.diag([0.02, 0.03]) ** 2
     y = r.calculate_h(1) + 0.02 * rng.randn(2)
+    before = copy.deepcopy(r)
     got = s.update(y.copy(), R.copy(), 1)
     r.update(y.copy(), R.copy(), 1)
     expect('x', s.x, r.x, angles=[2], initial=x)
-    expect('P', s.P, r.P, initial=P)
+    try:
+        expect('P', s.P, r.P, initial=P)
+    except CheckFailure as e:
+        raise CheckFailure(str(e) + joseph_hint(s.P, before, R, 1))
     if not accepted(got, 'update'):
         raise CheckFailure('update applied the measurement but returned False')
+
+
+@_check(SLAM, 'update wraps the robot angle')
+def _check_slam_update_wrap(ctx):
+    rng = ctx.rng('slam update wrap')
+    s, r, _, _ = _slam_pair(ctx, rng)
+    for f in (s, r):
+        f.x[2] = math.pi - 0.002
+    R = np.eye(2) * 1e-4
+    turned = copy.deepcopy(r)
+    turned.x[2] = math.pi + 0.04                 # the landmark as seen after a small left turn
+    y = turned.calculate_h(1)
+    s.update(y.copy(), R.copy(), 1)
+    r.update(y.copy(), R.copy(), 1)
+    expect('x', s.x, r.x, angles=[2])
+    got = float(np.asarray(s.x, dtype=float)[2])
+    if not -math.pi <= got <= math.pi:
+        raise CheckFailure('x[2] = %.6g after the update, expected %.6g: the update x + K z can '
+                           'push the angle past pi, wrap it again (wrap_angle)' % (got, r.x[2]))
 
 
 @_check(SLAM, 'update (an incompatible landmark is rejected, x and P unchanged)')

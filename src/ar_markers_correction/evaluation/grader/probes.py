@@ -78,3 +78,44 @@ def jacobians_after_f_hint(student_P, ref_copy, inc_t, u, Q):
     except Exception:  # noqa: B902 - only a hint
         pass
     return ''
+
+
+def joseph_hint(student_P, ref_copy, R, s=None):
+    """The hint when the student's updated P is the Joseph form without its ``K R K^T`` term
+    (``(I - K H) P (I - K H)^T``), from the reference's state before the update."""
+    try:
+        r = copy.deepcopy(ref_copy)
+        P = np.asarray(r.P, dtype=float)
+        H = np.asarray(r.calculate_H() if s is None else r.calculate_H(s), dtype=float)
+        K = P.dot(H.T).dot(np.linalg.inv(H.dot(P).dot(H.T) + R))
+        IKH = np.eye(len(P)) - K.dot(H)
+        g = np.asarray(student_P, dtype=float)
+        for alt in (IKH.dot(P).dot(IKH.T), IKH.dot(P).dot(IKH.T).T):
+            if np.allclose(g, alt, rtol=1e-6, atol=1e-12):
+                return ('; that is the Joseph form without its last term: P = (I - K H) P '
+                        '(I - K H)^T + K R K^T (the K R K^T term is missing)')
+    except Exception:  # noqa: B902 - only a hint
+        pass
+    return ''
+
+
+def landmark_column_hint(got, expected):
+    """For a wrong H of TurtlebotEkfSlam: which landmark the first wrong column belongs to,
+    and where the student's landmark columns are when they are at another landmark's."""
+    try:
+        g, e = np.asarray(got, dtype=float), np.asarray(expected, dtype=float)
+        bad = np.argwhere(~np.isclose(g, e, rtol=1e-6, atol=1e-9))
+        col = int(bad[0][1])
+        if col < 3:
+            return '; column %d is the robot pose (x, y, psi)' % col
+        text = '; column %d is landmark %d\'s %s (state index 3 + 2 s)' % (
+            col, (col - 3) // 2, 'xy'[(col - 3) % 2])
+        cols = [c for c in range(3, g.shape[1]) if np.any(g[:, c] != 0.0)]
+        want = [c for c in range(3, e.shape[1]) if np.any(e[:, c] != 0.0)]
+        if cols and cols != want:
+            text += ('; your landmark columns are %s (landmark %s), expected %s (landmark %s)'
+                     % (cols, sorted(set((c - 3) // 2 for c in cols)), want,
+                        sorted(set((c - 3) // 2 for c in want))))
+        return text
+    except Exception:  # noqa: B902 - only a hint
+        return ''
