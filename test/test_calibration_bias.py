@@ -46,7 +46,7 @@ def readings(x, z, seed, range_scale=RANGE_SCALE):
     K[1, 1] *= range_scale
     detector = ArucoMarkerDetector(K=K, D=cam.D)
     out = []
-    for _ in range(FRAMES):
+    for _ in range(3 * FRAMES):      # OpenCV 4.2's detector misses an odd frame far away
         dx, dz = rng.uniform(-JITTER, JITTER, 2)
         # optical z = base x, optical x = -base y
         marker = Marker(16, mx + z + dz, my - x - dx, mz, math.pi)
@@ -54,8 +54,11 @@ def readings(x, z, seed, range_scale=RANGE_SCALE):
                                   seed=int(rng.integers(1 << 30)))
         res = detector.detect(renderer.render((0.0, 0.0, 0.0)))
         ids = list(res.ids)
-        assert 16 in ids, (x, z)
-        out.append(res.tvecs[ids.index(16)] - [dx, 0.0, dz])
+        if 16 in ids:
+            out.append(res.tvecs[ids.index(16)] - [dx, 0.0, dz])
+        if len(out) == FRAMES:
+            break
+    assert len(out) == FRAMES, (x, z, len(out))
     return np.array(out)
 
 

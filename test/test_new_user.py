@@ -79,6 +79,7 @@ def _run():
 
 
 def test_plot_title_names_the_run_and_each_id_is_written_once():
+    pytest.importorskip('matplotlib')
     fig = run_figure(_run())
     ax = fig.axes[0]
     assert ax.get_title().startswith('gazebo_sim/main')
@@ -87,6 +88,7 @@ def test_plot_title_names_the_run_and_each_id_is_written_once():
 
 
 def test_the_legend_does_not_cover_marker_21():
+    pytest.importorskip('matplotlib')
     fig = run_figure(_run())
     fig.canvas.draw()
     ax = fig.axes[0]
