@@ -28,6 +28,7 @@ import math
 
 import numpy as np
 
+from ar_markers_correction.core.transforms import se2_compose_jacobians
 from ar_markers_correction.filters.angles import wrap_angle
 from ar_markers_correction.filters.ekf import ACCEPTED, GATED
 from ar_markers_correction.filters.gating import GateDecision, chi2_threshold
@@ -49,12 +50,7 @@ def observation(pose, landmark):
 
 def motion_jacobians(pose, u):
     """``A = ∂(r ⊕ u)/∂r`` and ``W = ∂(r ⊕ u)/∂u`` (3, 3)."""
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    A = np.array([[1.0, 0.0, -s * u[0] - c * u[1]],
-                  [0.0, 1.0, c * u[0] - s * u[1]],
-                  [0.0, 0.0, 1.0]])
-    W = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    return A, W
+    return se2_compose_jacobians(pose, u)
 
 
 class ConsideredMap(object):
