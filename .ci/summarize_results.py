@@ -10,9 +10,12 @@ import xml.etree.ElementTree as ET
 
 
 def junit_files(res):
-    """Only files that are not copies of each other: pytest's and rostest's summaries."""
+    """Only files that are not copies of each other: pytest's, rostest's summaries and the
+    rostest checkers' own results (rosunit-*.xml: rostest's summary reports a checker that
+    failed its assertions as passed, only the checker's file has the failure)."""
     files = glob.glob(os.path.join(res, '*.xml'))
     files += glob.glob(os.path.join(res, 'rostest', '*', 'rostest-*.xml'))
+    files += glob.glob(os.path.join(res, 'rostest', '*', 'rosunit-*.xml'))
     return sorted(files)
 
 

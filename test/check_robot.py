@@ -194,9 +194,12 @@ class TestRobotMode(unittest.TestCase):
             self.rec.odom[msg.header.stamp.to_nsec()] = pose_of(msg.pose.pose)
 
     def _on_diagnostics(self, msg):
+        # the node's own status ("<node>: counters"); its input monitor's statuses share the
+        # hardware_id and say other things ("No data since last update" while frames are held)
         with self.rec.lock:
             for st in msg.status:
-                self.rec.diagnostics.setdefault(st.hardware_id, []).append(st)
+                if st.name.endswith(': counters'):
+                    self.rec.diagnostics.setdefault(st.hardware_id, []).append(st)
 
     def _on_frame(self, msg):
         if self.rec.relay and not rospy.is_shutdown():
@@ -308,7 +311,9 @@ class TestRobotMode(unittest.TestCase):
         self.assertEqual(set(map_odom) - set(s + tol_ns for s in odom_stamps),
                          set([stamps[0]]) if tol_ns else set(),
                          'map -> odom at other stamps than odometry + tolerance')
-        self.assertEqual(set(s + tol_ns for s in stamps) - set(map_odom), set(),
+        # (the newest poses' transforms may still be on their way: two connections)
+        settled = [s for s in stamps if s <= stamps[-1] - 500000000]
+        self.assertEqual(set(s + tol_ns for s in settled) - set(map_odom), set(),
                          'a pose without its map -> odom')
         errs, yaws, failed, truth_err = [], [], [], []
         for s, msg in poses:
