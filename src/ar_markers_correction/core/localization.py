@@ -34,6 +34,7 @@ import math
 
 import numpy as np
 
+from ar_markers_correction.core.map_file import block_diagonal
 from ar_markers_correction.core.map_fix import MapFixer, WindowFrame
 from ar_markers_correction.core.options import OptionTable, option
 from ar_markers_correction.core.schmidt import ConsideredMap, SchmidtLocalizer
@@ -85,9 +86,7 @@ def considered_map(prior, joint=None):
     ids = list(prior)
     means = np.array([prior[i][0] for i in ids]).reshape(len(ids), 2)
     if joint is None:
-        joint = np.zeros((2 * len(ids), 2 * len(ids)))
-        for k, i in enumerate(ids):
-            joint[2 * k:2 * k + 2, 2 * k:2 * k + 2] = prior[i][1]
+        joint = block_diagonal([prior[i][1] for i in ids])
     return ConsideredMap(ids, means, joint)
 
 

@@ -351,6 +351,7 @@ class EkfSlamPipeline(object):
         """``([(id, y, R)] of the known landmarks, ... of the unknown ones, ... of all)``;
         non-finite and implausible markers are counted and left out."""
         known, fresh, sightings = [], [], []
+        known_map = self.book if self.localizer is None else self.localizer.map
         for mid, xy, cov in markers:
             xy = np.asarray(xy, dtype=float).reshape(2)
             cov = np.asarray(cov, dtype=float).reshape(2, 2)
@@ -362,7 +363,6 @@ class EkfSlamPipeline(object):
                 continue
             R = self.measurement(cov, xy)
             sightings.append((int(mid), xy, R))
-            known_map = self.book if self.localizer is None else self.localizer.map
             (known if int(mid) in known_map else fresh).append((int(mid), xy, R))
         return known, fresh, sightings
 
