@@ -106,21 +106,23 @@ def test_the_node_saves_its_map_and_starts_from_it(tmp_path):
     """~map_file: the map is on disk after the run; a second start begins on it."""
     from ar_markers_correction.core.map_file import load_map
     world = load_world(bundled.path('config/worlds/cirs_real.yaml'))
-    sim = simulator.simulate(world, seed=6, duration=25.0)
+    # 40 s: offline this run maps 5 landmarks (18-22); at 25 s it maps 4, and a loaded CI
+    # machine that dropped the few late frames of landmark 18 left 3 (< 4) live
+    sim = simulator.simulate(world, seed=6, duration=40.0)
     in_bag = str(tmp_path / 'in.bag')
     write_bag(sim, in_bag)
     map_path = str(tmp_path / 'saved' / 'map.yaml')
     args = dict(mount_args(sim), seed=8, map_file=map_path,
                 ekf_params=bundled.path(bundled.EKF_SIM_PARAMS))
     first = str(tmp_path / 'first.bag')
-    replay(in_bag, first, args, rate=3.0, log_dir=str(tmp_path))
+    replay(in_bag, first, args, rate=2.0, log_dir=str(tmp_path))
     saved, _ = load_map(map_path)
     published = last_map(first)
     assert len(saved) >= 4 and sorted(saved) == sorted(published)
     for i in saved:
         assert np.linalg.norm(saved[i][0] - published[i]) < 1e-6
     second = str(tmp_path / 'second.bag')
-    replay(in_bag, second, args, rate=3.0, log_dir=str(tmp_path))
+    replay(in_bag, second, args, rate=2.0, log_dir=str(tmp_path))
     with open(str(tmp_path / 'launch.log')) as f:
         log = f.read()
     assert 'starting on the %d landmarks of %s' % (len(saved), map_path) in log
