@@ -27,6 +27,7 @@ initial_pose_sigma: [0.001, 0.001, 0.001] # std devs of the initial pose
 initial_pose_from_odom: true              # start (and restart) at the first odometry pose
 relocalization_sigma: [0.3, 0.3, 0.2]     # initial pose σ (m, m, rad) when starting on a saved map
 gate_probability: 0.99                    # χ² gate of a sighting, 2 dof
+refilter_late_frames: true                # a frame older than one already applied is applied at its own stamp by re-filtering from the saved state (off: dropped as markers_stale)
 first_estimate_jacobians: false           # FEJ-EKF: H at the first estimates (filters/slam.py); off = textbook (experimental)
 # -- velocity filter
 velocity_P0: 0.05                         # initial variance of the velocity filter, (m/s)² and (rad/s)²
@@ -57,8 +58,8 @@ init_min_fraction: 0.85                   # seen in this fraction of the last in
 init_exclusion: 0.25                      # m, a candidate sighting this close to a mapped landmark is a misread
 # -- timing
 reset_jump: 1.0                           # s, odometry jumping backwards by more than this resets the filter
-max_marker_age: 0.25                      # s, marker frames older than the newest odometry by more are dropped
-max_queued_frames: 30                     # frames waiting for the odometry to reach their stamp (~2 s at 15 Hz)
+max_marker_age: 2.0                       # s, marker frames older than the newest odometry by more are dropped; younger late ones are applied at their own stamp
+max_queued_frames: 300                    # frames waiting for the odometry to reach their stamp (10 s at 30 Hz)
 # -- lost robot
 lost_robot_inflation: 0.0                 # α: P_rr += α·P_rr when a whole frame is gated (0 = off)
 lost_robot_min_markers: 2                 # ... for a frame of at least this many known landmarks
@@ -69,7 +70,7 @@ max_linear_speed: 1.4                     # m/s, |vx| or |vy| above this is refu
 max_angular_speed: 6.3                    # rad/s, |w| above this is refused (Kobuki 3.14 rad/s x 2)
 max_stamp_jump: 1.0                       # s, a stamp further ahead of the newest accepted one is refused ...
 future_confirmations: 2                   # ... unless this many consecutive messages continue from it (a real gap)
-max_frame_lead: 2.0                       # s, a marker frame further ahead of the newest odometry is refused
+max_frame_lead: 10.0                      # s, a marker frame further ahead of the newest odometry is refused (an EKF that fell behind its odometry queue sees frames ahead by that backlog)
 max_marker_range: 20.0                    # m, a sighting farther from base_link is refused
 max_marker_sigma: 5.0                     # m, a sighting whose σ exceeds this is refused
 max_markers_per_frame: 100                # markers of one frame used at most; the rest are cut and counted

@@ -126,7 +126,9 @@ def test_new_landmark_needs_agreeing_sightings():
 
 
 def test_bad_and_out_of_order_input_is_dropped_and_counted():
-    pipe = EkfSlamPipeline({'init_min_fraction': 0.0})   # a landmark after 3 sightings
+    # a landmark after 3 sightings; late frames dropped as stale (re-filtering them:
+    # test_late_frames.py)
+    pipe = EkfSlamPipeline({'init_min_fraction': 0.0, 'refilter_late_frames': False})
     R = np.eye(2) * 1e-4
     assert pipe.on_markers(0.0, [(16, [1.0, 0.0], R)]).status is Status.NO_ODOM
     assert pipe.on_odom(1.0, [0.1, 0, 0]).status is Status.FIRST
@@ -147,8 +149,9 @@ def test_bad_and_out_of_order_input_is_dropped_and_counted():
     res = pipe.on_odom(1.04, [0.1, 0, 0])
     assert res.status is Status.OK
     assert [f.status for f in res.applied] == [Status.OK] * 3
-    assert pipe.on_odom(2.0, [0.1, 0, 0]).status is Status.OK
-    assert pipe.on_markers(1.5, []).status is Status.TOO_OLD
+    for t in (2.0, 2.8, 3.6):
+        assert pipe.on_odom(t, [0.1, 0, 0]).status is Status.OK
+    assert pipe.on_markers(1.5, []).status is Status.TOO_OLD    # > max_marker_age = 2 s
     assert len(pipe.landmarks()) == 1
     # a bag restarted: the stamps jump back by more than reset_jump
     assert pipe.on_odom(0.1, [0.1, 0, 0]).status is Status.RESET

@@ -64,6 +64,11 @@ def test_without_the_checks_the_same_messages_ruin_the_run(clean):
             attacks.feed(runner, ev)
         got = attacks.counters(runner)
         err = attacks.final_error(runner, truth)[0]
-        # the twist throws the pose far away; the future frame leaves every later frame stale
-        assert err > 1.0 or got['markers_stale'] > 50, (err, got['markers_stale'])
+        if bad[0][0] == 'ekf_odom':     # the twist throws the pose far away
+            assert err > 1.0, err
+        else:
+            # the future frame only waits in the queue (in stamp order, later frames pass
+            # it); with the old rule every later frame was stale
+            assert err < 0.1 and got['markers_stale'] == 0, (err, got['markers_stale'])
+            assert got['frames'] == attacks.counters(base)['frames']
     assert attacks.counters(base)['markers_stale'] == 0

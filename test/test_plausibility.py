@@ -110,8 +110,8 @@ def test_frames_zero_future_implausible_and_capped():
     p = pipeline(max_markers_per_frame=3)
     p.on_odom(100.0, [0, 0, 0], (0, 0, 0))
     assert p.on_markers(0.0, [(16, [1.0, 0.0], R)]).status is Status.ZERO_STAMP
-    assert p.on_markers(102.0 + 1e-6, [(16, [1.0, 0.0], R)]).status is Status.FUTURE
-    assert p.on_markers(102.0, []).status is Status.QUEUED     # max_frame_lead exactly
+    assert p.on_markers(110.0 + 1e-6, [(16, [1.0, 0.0], R)]).status is Status.FUTURE
+    assert p.on_markers(110.0, []).status is Status.QUEUED     # max_frame_lead exactly
     q = pipeline(max_markers_per_frame=3, min_sightings=1, init_min_fraction=0.0)
     q.on_odom(100.0, [0, 0, 0], (0, 0, 0))
     frame = [(16, [1.0, 0.0], np.eye(2) * 1e18), (17, [30.0, 0.0], R), (18, [1.0, 0.5], R),

@@ -126,14 +126,58 @@ def test_frame_up_to_the_odometry_is_ok_newer_is_queued():
     assert tl.admit_frame(2.05) is Status.QUEUED
 
 
-def test_frame_older_than_the_last_frame_is_stale_an_equal_one_is_not():
+def test_frame_older_than_the_last_applied_frame_is_late_an_equal_one_is_not():
     tl, _ = _timeline()
     tl.start(2.0)
     assert tl.admit_frame(1.5) is Status.OK
+    tl.increment_to(1.5)                            # applied: a SLAM step at 1.5
+    assert tl.t_step == 1.5
     assert tl.admit_frame(1.5) is Status.OK
-    assert tl.admit_frame(1.4) is Status.STALE
-    assert tl.admit_frame(2.5) is Status.QUEUED     # a queued frame counts as the last too
-    assert tl.admit_frame(1.8) is Status.STALE
+    assert tl.admit_frame(1.4) is Status.STALE      # late: the pipeline re-filters it
+    assert tl.admit_frame(2.5) is Status.QUEUED
+    assert tl.admit_frame(1.8) is Status.OK         # a queued frame is not applied yet
+
+
+def test_the_queue_keeps_stamp_order_whatever_the_arrival_order():
+    tl, _ = _timeline()
+    tl.start(0.0)
+    for stamp, name in ((0.3, 'c'), (0.1, 'a'), (0.2, 'b'), (0.2, 'b2'), (0.4, 'd')):
+        tl.queue(stamp, name)
+    assert [m for _, m in tl.pending] == ['a', 'b', 'b2', 'c', 'd']
+
+
+def test_restore_gives_the_increments_of_the_same_odometry_without_the_later_frames():
+    # frames at 0.13 and 0.27; restoring the checkpoint taken before the second and applying
+    # a late frame at 0.2 first gives exactly what frames 0.13, 0.2, 0.27 in order give
+    rng = np.random.default_rng(7)
+    twists = [rng.normal(0.0, 0.3, 3) for _ in range(25)]
+
+    def drive(tl, upto):
+        t = 0.0
+        for k in range(upto):
+            t = round(0.02 * (k + 1), 10)
+            tl.advance(t, twists[k])
+        return t
+
+    def fresh():
+        tl, _ = _timeline(max_marker_age=0.3)
+        tl.motion.start(np.zeros(3))
+        tl.start(0.0)
+        return tl
+
+    ref = fresh()
+    drive(ref, 25)
+    incs = [ref.increment_to(s).get_x() for s in (0.13, 0.2, 0.27)] + [ref.integrator.get_x()]
+    tl = fresh()
+    drive(tl, 25)
+    tl.increment_to(0.13)
+    saved = tl.checkpoint()
+    tl.increment_to(0.27)
+    tl.restore(saved)
+    assert tl.t_step == 0.13 and tl.t_integrated == 0.5
+    got = [tl.increment_to(s).get_x() for s in (0.2, 0.27)] + [tl.integrator.get_x()]
+    for a, b in zip(got, incs[1:]):
+        np.testing.assert_array_equal(a, b)
 
 
 def test_queue_drops_its_oldest_frame_beyond_max_queued_frames():
@@ -201,7 +245,7 @@ def test_reset_forgets_stamps_increments_and_waiting_frames():
     tl.admit_frame(6.0)
     tl.queue(6.0, [])
     tl.reset()
-    assert tl.t_odom is None and tl.t_integrated is None and tl.t_frame is None
+    assert tl.t_odom is None and tl.t_integrated is None and tl.t_step is None
     assert tl.pending == [] and tl.segments == []
     assert tl.odom_order(1.0) is None
     assert tl.admit_frame(1.0) is Status.NO_ODOM

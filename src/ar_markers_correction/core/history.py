@@ -85,6 +85,13 @@ class NoHistory(object):
     def __len__(self):
         return 0
 
+    def frame_count(self):
+        """Frames recorded (what :meth:`truncate_frames` goes back to)."""
+        return 0
+
+    def truncate_frames(self, n):
+        """Forget the frames recorded after the first ``n`` (they are applied again)."""
+
     def snapshot(self):
         raise RuntimeError('smoothing needs EkfSlamPipeline(..., history=True)')
 
@@ -110,6 +117,13 @@ class HistoryRecorder(NoHistory):
 
     def __len__(self):
         return 0 if self.history is None else len(self.history)
+
+    def frame_count(self):
+        return 0 if self.history is None else len(self.history.frames)
+
+    def truncate_frames(self, n):
+        if self.history is not None:
+            del self.history.frames[n:]
 
     def snapshot(self):
         """A copy of the history that later messages do not change."""

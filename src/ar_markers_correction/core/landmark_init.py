@@ -17,6 +17,7 @@ markers are never that close, so it is a misread of that landmark (the pipeline 
 ``misreads_suspected``). A candidate not seen for ``candidate_timeout`` seconds is forgotten.
 A mapped id seen where its landmark is not fails the filter's χ² gate and moves nothing.
 """
+import copy
 import math
 
 import numpy as np
@@ -57,6 +58,12 @@ class LandmarkInitializer(object):
     def reset(self):
         self.candidates = {}
         self.frames = 0
+
+    def clone(self):
+        """A copy that later sightings do not change."""
+        out = copy.copy(self)
+        out.candidates = dict((mid, list(seen)) for mid, seen in self.candidates.items())
+        return out
 
     def frame(self):
         """A new camera frame begins (the sightings offered next belong to it)."""

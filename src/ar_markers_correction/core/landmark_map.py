@@ -50,6 +50,13 @@ class LandmarkBook(object):
     def __contains__(self, mid):
         return mid in self.index
 
+    def clone(self):
+        """A copy that later :meth:`add` calls and updates do not change."""
+        out = LandmarkBook()
+        out.ids, out.index, out.observations = (list(self.ids), dict(self.index),
+                                                list(self.observations))
+        return out
+
     def slot(self, mid):
         return self.index[mid]
 

@@ -30,6 +30,7 @@ Unmapped ids are ignored and counted (``unmapped_ignored``); with
 (:mod:`landmark_init`) as consider parameters too (:meth:`SchmidtLocalizer.add_landmark`).
 """
 import collections
+import copy
 import math
 
 import numpy as np
@@ -121,6 +122,13 @@ class MapLocalizer(object):
         self.some_gated = []       # ... of frames with at least one gated landmark
 
     # -- state ---------------------------------------------------------------------------
+    def clone(self, counters):
+        """A copy that later frames do not change, counting into ``counters``; the map's
+        arrays are shared (:meth:`ConsideredMap.add` replaces them, never writes into them)."""
+        memo = {id(self.counters): counters, id(self.map.C): self.map.C,
+                id(self.map.means): self.map.means}
+        return copy.deepcopy(self, memo)
+
     def localized(self):
         return self.filter is not None
 

@@ -11,7 +11,10 @@ it knows no rospy, so a bag replayed through it gives what the node computes. Da
   the increment up to ``t_m`` exactly (a frame newer than the odometry waits for it), then
   updates it with every known landmark in one gated batch (R from :mod:`measurement_model`;
   :mod:`lost_robot` when all of them fail the gate) and offers the unknown ids to
-  :mod:`landmark_init`.
+  :mod:`landmark_init`;
+* a frame older than one already applied (but within ``max_marker_age`` of the odometry) is
+  applied at its own stamp by re-filtering from the state saved before the newer frames
+  (:mod:`rewind`): the result is the in-order run's.
 
 Every message gets a :class:`outcomes.Status`; every drop and decision is counted
 (:meth:`EkfSlamPipeline.counters`). The choices behind the defaults and the figures measured
@@ -25,7 +28,8 @@ import numpy as np
 from ar_markers_correction.filters import TurtlebotEkfSlam, TurtlebotVelocityEkf, VelocityIntegrator
 from ar_markers_correction.filters.ekf import GATED
 from ar_markers_correction.core import (landmark_init, localization, lost_robot,
-                                        measurement_model, motion_model, plausibility, timeline)
+                                        measurement_model, motion_model, plausibility, rewind,
+                                        timeline)
 from ar_markers_correction.core.history import HistoryRecorder, NoHistory
 from ar_markers_correction.core.landmark_map import LandmarkBook, initial_state, normalize_prior
 from ar_markers_correction.core.options import OptionTable, combine, option
@@ -45,6 +49,9 @@ SLAM_OPTIONS = OptionTable('EKF-SLAM', [
     option('relocalization_sigma', [0.3, 0.3, 0.2],
            'initial pose σ (m, m, rad) when starting on a saved map', shape=3, group='EKF-SLAM'),
     option('gate_probability', 0.99, 'χ² gate of a sighting, 2 dof', group='EKF-SLAM'),
+    option('refilter_late_frames', True,
+           'a frame older than one already applied is applied at its own stamp by '
+           're-filtering from the saved state (off: dropped as markers_stale)', group='EKF-SLAM'),
     option('first_estimate_jacobians', False,
            'FEJ-EKF: H at the first estimates (filters/slam.py); off = textbook',
            group='EKF-SLAM', experimental=True),
@@ -62,8 +69,13 @@ COUNTERS = ('odom', 'odom_stale', 'odom_non_finite', 'resets', 'frames', 'marker
             'refused', 'landmarks_added', 'candidates_dropped', 'misreads_suspected',
             'lost_robot_inflations',
             'odom_implausible', 'odom_zero_stamp', 'odom_future', 'odom_bad_origin',
-            'markers_zero_stamp', 'markers_future', 'markers_implausible', 'markers_cut'
-            ) + localization.COUNTERS
+            'markers_zero_stamp', 'markers_future', 'markers_implausible', 'markers_cut',
+            'markers_refiltered') + localization.COUNTERS
+#: The counters a marker frame's application changes (saved and restored with the filter
+#: state when late frames are re-filtered, so that they count as in the in-order run).
+STEP_COUNTERS = ('frames', 'markers_non_finite', 'markers_implausible', 'updates', 'gated',
+                 'refused', 'landmarks_added', 'candidates_dropped', 'misreads_suspected',
+                 'lost_robot_inflations') + localization.COUNTERS
 
 
 def merge_params(params=None):
@@ -105,6 +117,8 @@ class EkfSlamPipeline(object):
                                                    self.params['future_confirmations'])
         self.sighting_limits = plausibility.SightingLimits(self.params)
         self._counters = OrderedDict((k, 0) for k in COUNTERS)
+        self._step_counters = OrderedDict((k, 0) for k in STEP_COUNTERS)
+        self.frame_history = rewind.FrameHistory(self.params['max_marker_age'])
         self._start_pose = [float(v) for v in self.params['initial_pose']]
         self.prior_map = OrderedDict()
         self.prior_joint = None       # (2n, 2n) joint covariance of the prior map, or None
@@ -119,6 +133,7 @@ class EkfSlamPipeline(object):
         self.motion.reset()
         self.timeline.reset()
         self.initializer.reset()
+        self.frame_history.clear()
         if count:
             self._counters['resets'] += 1
         x0 = np.asarray(self._start_pose, dtype=float)
@@ -145,7 +160,7 @@ class EkfSlamPipeline(object):
         self.book = LandmarkBook(self.prior_map)
         self.localizer = localization.MapLocalizer(
             self.params, localization.considered_map(self.prior_map, self.prior_joint),
-            self._counters)
+            self._step_counters)
         if self.params['localization_start'] == 'initial_pose':
             self.localizer.set_pose(x0, P0)
 
@@ -184,6 +199,7 @@ class EkfSlamPipeline(object):
             self._pending_pose = (pose, cov)
             return
         self._step(self.timeline.t_integrated, (), camera=False)   # the filter up to now
+        self.frame_history.clear()       # no frame may be applied before this pose
         if self.localizer is not None:
             self.localizer.set_pose(pose, cov, 'pose set from outside')
             return
@@ -298,7 +314,7 @@ class EkfSlamPipeline(object):
         self._counters['markers_cut'] += cut
         status = self.timeline.admit_frame(stamp)
         if status is Status.STALE:
-            self._counters['markers_stale'] += 1
+            status = self._late_frame(stamp, markers)
         elif status is Status.QUEUED:
             if self.timeline.queue(stamp, markers):
                 self._counters['markers_unmatched'] += 1
@@ -324,9 +340,48 @@ class EkfSlamPipeline(object):
         if self.timeline.too_old(stamp):
             self._counters['markers_too_old'] += 1
             return Status.TOO_OLD
-        self._counters['frames'] += 1
-        self._step(stamp, markers)
+        self._apply(stamp, markers)
         return Status.OK
+
+    def _apply(self, stamp, markers):
+        """Apply one frame, the state before it saved for the late frames."""
+        self.frame_history.prune(self.timeline.t_odom)
+        self.frame_history.record(stamp, markers, self._save())
+        self._step_counters['frames'] += 1
+        self._step(stamp, markers)
+
+    def _late_frame(self, stamp, markers):
+        """A frame older than one already applied: re-filtered from the state before the
+        newer frames (:mod:`rewind`; OK), else dropped (STALE with ``refilter_late_frames``
+        off, TOO_OLD beyond the kept history)."""
+        if not self.params['refilter_late_frames']:
+            self._counters['markers_stale'] += 1
+            return Status.STALE
+        self.frame_history.prune(self.timeline.t_odom)
+        found = None if self.timeline.t_odom - stamp > self.timeline.max_age else \
+            self.frame_history.rewind(stamp)
+        if found is None:
+            self._counters['markers_too_old'] += 1
+            return Status.TOO_OLD
+        state, later = found
+        self._restore(state)
+        self._counters['markers_refiltered'] += 1
+        for s, m in [(stamp, markers)] + later:
+            self._apply(s, m)
+        return Status.OK
+
+    def _save(self):
+        """What applying a frame changes, as it is now (:meth:`_restore` takes it back)."""
+        counters = OrderedDict(self._step_counters)
+        localizer = None if self.localizer is None else self.localizer.clone(counters)
+        return (self.timeline.checkpoint(), rewind.clone(self.slam), self.book.clone(),
+                self.initializer.clone(), localizer, counters, self.recorder.frame_count())
+
+    def _restore(self, state):
+        saved, self.slam, self.book, self.initializer, self.localizer, counters, n = state
+        self.timeline.restore(saved)
+        self._step_counters = counters
+        self.recorder.truncate_frames(n)
 
     def _step(self, stamp, markers, camera=True):
         """Predict the filter to ``stamp`` and update it with ``markers`` (``camera``: a
@@ -344,7 +399,7 @@ class EkfSlamPipeline(object):
         inflation = self._update(known)
         for mid, xy, R in fresh:
             self._candidate(stamp, mid, xy, R)
-        self._counters['candidates_dropped'] += self.initializer.forget(stamp)
+        self._step_counters['candidates_dropped'] += self.initializer.forget(stamp)
         self.recorder.add_frame(stamp, sightings, self.slam.get_x()[:3], inflation)
 
     def _sightings(self, markers):
@@ -356,10 +411,10 @@ class EkfSlamPipeline(object):
             xy = np.asarray(xy, dtype=float).reshape(2)
             cov = np.asarray(cov, dtype=float).reshape(2, 2)
             if not (np.all(np.isfinite(xy)) and np.all(np.isfinite(cov))):
-                self._counters['markers_non_finite'] += 1
+                self._step_counters['markers_non_finite'] += 1
                 continue
             if not self.sighting_limits.ok(xy, cov):
-                self._counters['markers_implausible'] += 1
+                self._step_counters['markers_implausible'] += 1
                 continue
             R = self.measurement(cov, xy)
             sightings.append((int(mid), xy, R))
@@ -375,7 +430,7 @@ class EkfSlamPipeline(object):
         ss = [self.book.slot(mid) for mid, _, _ in known]
         decisions = self.slam.update_batch(ys, Rs, ss)
         decisions, inflation, tries = self.lost_robot.retry(self.slam, ys, Rs, ss, decisions)
-        self._counters['lost_robot_inflations'] += tries
+        self._step_counters['lost_robot_inflations'] += tries
         for s, d in zip(ss, self._count(decisions)):
             if d.accepted:
                 self.book.observations[s] += 1
@@ -385,11 +440,11 @@ class EkfSlamPipeline(object):
         """Count the gate decisions (updates, gated, refused); returns them."""
         for d in decisions:
             if d.accepted:
-                self._counters['updates'] += 1
+                self._step_counters['updates'] += 1
             elif getattr(d, 'reason', GATED) == GATED:
-                self._counters['gated'] += 1
+                self._step_counters['gated'] += 1
             else:
-                self._counters['refused'] += 1
+                self._step_counters['refused'] += 1
         return decisions
 
     def _unmapped(self, stamp, mid, xy, R):
@@ -402,7 +457,7 @@ class EkfSlamPipeline(object):
         if self.initializer.offer(stamp, mid, se2_transform_point(pose[0], xy)) \
                 and self.localizer.add_landmark(mid, xy, R):
             self.initializer.accept(mid)
-            self._counters['landmarks_added'] += 1
+            self._step_counters['landmarks_added'] += 1
 
     def _candidate(self, stamp, mid, xy, R):
         """A sighting of an unmapped id: added by state augmentation once its sightings
@@ -410,16 +465,16 @@ class EkfSlamPipeline(object):
         x = self.slam.get_x()
         world = se2_transform_point(x, xy)
         if self.initializer.near_mapped(world, x[3:]):
-            self._counters['misreads_suspected'] += 1
+            self._step_counters['misreads_suspected'] += 1
             return
         if not self.initializer.offer(stamp, mid, world):
             return
         if self.slam.state_augmentation(xy, R) is None:
-            self._counters['refused'] += 1
+            self._step_counters['refused'] += 1
             return
         self.book.add(mid)
         self.initializer.accept(mid)
-        self._counters['landmarks_added'] += 1
+        self._step_counters['landmarks_added'] += 1
 
     # -- smoothing -----------------------------------------------------------------------
     def history_length(self):
@@ -531,7 +586,8 @@ class EkfSlamPipeline(object):
 
     def counters(self):
         """``OrderedDict`` of every counter (a copy; names in :data:`COUNTERS`)."""
-        return OrderedDict(self._counters)
+        return OrderedDict((k, v + self._step_counters.get(k, 0))
+                           for k, v in self._counters.items())
 
     def option(self, name):
         """The value of one (merged) option."""

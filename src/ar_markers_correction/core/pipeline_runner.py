@@ -186,3 +186,37 @@ def run_simulation(sim, **kwargs):
     res['landmarks'] = runner.ekf.landmarks()
     res['counters'] = dict(runner.ekf.counters())
     return res
+
+
+def ekf_inputs(sim, t0=0.0, **kwargs):
+    """What the EKF of a simulated run reads (kwargs go to :class:`PipelineRunner`).
+
+    Returns ``(odometry [(t, twist [vx, vy, w], pose (3,))], frames [(t, markers)])`` in
+    stamp order, ``markers`` as :meth:`pipeline.EkfSlamPipeline.on_markers` takes them;
+    stamps shifted by ``t0`` (a stamp of 0 is ROS's "not set").
+    """
+    runner = PipelineRunner(**kwargs)
+    odom, frames = [], []
+    for ev in sim_events(sim):
+        if ev[0] == 'odom':
+            _, t, (v, w), pose = ev
+            noisy, _ = runner.odom(t, v, w, pose)
+            if noisy is not None:
+                odom.append((t + t0, [noisy[2], 0.0, noisy[3]], noisy[0]))
+            continue
+        corrected = runner.correct(ev[2])
+        if corrected:
+            frames.append((ev[1] + t0, [(m.id, m.position[:2],
+                                         np.diag(np.asarray(m.deviation[:2]) ** 2))
+                                        for m in corrected]))
+    return odom, frames
+
+
+def arrival_order(odom, frames, delays):
+    """``[('odom', (t, twist, pose)) | ('frame', (t, markers))]`` in the order they arrive:
+    odometry at its stamp, frame ``k`` at its stamp + ``delays[k]`` (s; after an odometry
+    message of the same arrival time)."""
+    events = [(t, 0, k, 'odom', (t, tw, p)) for k, (t, tw, p) in enumerate(odom)]
+    events += [(t + float(d), 1, k, 'frame', (t, m))
+               for k, ((t, m), d) in enumerate(zip(frames, delays))]
+    return [(kind, msg) for _, _, _, kind, msg in sorted(events, key=lambda e: e[:3])]

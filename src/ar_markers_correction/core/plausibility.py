@@ -44,8 +44,9 @@ ODOM_OPTIONS = OptionTable('odometry plausibility', [
 
 #: Marker-frame limits of the EKF.
 FRAME_OPTIONS = OptionTable('marker plausibility', [
-    option('max_frame_lead', 2.0,
-           's, a marker frame further ahead of the newest odometry is refused',
+    option('max_frame_lead', 10.0,
+           's, a marker frame further ahead of the newest odometry is refused (an EKF that '
+           'fell behind its odometry queue sees frames ahead by that backlog)',
            group='plausibility'),
     option('max_marker_range', 20.0, 'm, a sighting farther from base_link is refused',
            group='plausibility'),

@@ -1,33 +1,38 @@
 """Time alignment of odometry and marker frames: the pipeline's stamp bookkeeping.
 
-Odometry arrives in stamp order, marker frames a little late (the camera, the detector and
-the corrector's latency) or a little early (a frame newer than the last odometry). The SLAM
-filter must be predicted to each frame's own stamp, so :class:`Timeline` keeps
+Odometry arrives in stamp order, marker frames late (the camera, the detector and the
+corrector's latency, a loaded machine) or early (a frame newer than the last odometry). The
+SLAM filter must be predicted to each frame's own stamp, so :class:`Timeline` keeps
 
 * the integrated increment since the last SLAM step, split into the recent *segments*
   (pieces ``(start, end, twist, extra)`` of the last ``max_marker_age`` s, which a late
   frame may still need to split) and the *committed* older part;
-* the frames newer than the odometry (*pending*, at most ``max_queued_frames``), released
-  by the odometry message that reaches their stamp — no extrapolation.
+* a *log* of the pieces of the last ``max_marker_age`` s, from which a state restored by
+  :meth:`Timeline.restore` takes the odometry again (:mod:`rewind`);
+* the frames newer than the odometry (*pending*, in stamp order, at most
+  ``max_queued_frames``), released by the odometry message that reaches their stamp — no
+  extrapolation.
 
 Rules (see ``docs/decisions.md`` "Timing rules"): odometry older than or equal to the last
 one is stale; a jump backwards by more than ``reset_jump`` seconds is a reset; a frame older
-than the last frame is stale, older than the odometry by more than ``max_marker_age`` (or
-than the oldest kept segment) too old.
+than the last applied frame is *late* (:attr:`Status.STALE` here: the pipeline re-filters
+it), older than the odometry by more than ``max_marker_age`` too old.
 """
-import copy
+import bisect
 
 from ar_markers_correction.core.history import NoHistory
 from ar_markers_correction.core.options import OptionTable, option
 from ar_markers_correction.core.outcomes import Status
+from ar_markers_correction.core.rewind import clone
 
 OPTIONS = OptionTable('timing', [
     option('reset_jump', 1.0, 's, odometry jumping backwards by more than this resets the filter',
            group='timing'),
-    option('max_marker_age', 0.25,
-           's, marker frames older than the newest odometry by more are dropped', group='timing'),
-    option('max_queued_frames', 30,
-           'frames waiting for the odometry to reach their stamp (~2 s at 15 Hz)', group='timing'),
+    option('max_marker_age', 2.0,
+           's, marker frames older than the newest odometry by more are dropped; younger late '
+           'ones are applied at their own stamp', group='timing'),
+    option('max_queued_frames', 300,
+           'frames waiting for the odometry to reach their stamp (10 s at 30 Hz)', group='timing'),
 ])
 
 
@@ -54,13 +59,14 @@ class Timeline(object):
 
     def reset(self):
         """No stamps, no increments, no frames waiting."""
-        self.integrator = self.motion.new_integrator()   # increments since the last SLAM step
+        self._integrator = self.motion.new_integrator()  # increments since the last SLAM step
         self.committed = self.motion.new_integrator()    # ... of the pieces no frame can need
         self.segments = []          # (start, end, twist, extra) of the last max_marker_age s
         self.t_odom = None          # stamp of the last odometry processed
         self.t_integrated = None    # stamp up to which the increments reach
-        self.t_frame = None         # stamp of the last marker frame received
+        self.t_step = None          # stamp of the last SLAM step (the last applied frame)
         self.pending = []           # frames newer than the odometry: (stamp, markers)
+        self.log = []               # the pieces of the last max_marker_age s
 
     # -- odometry ------------------------------------------------------------------------
     def odom_order(self, stamp):
@@ -87,30 +93,62 @@ class Timeline(object):
         if self.t_integrated is None or stamp <= self.t_integrated:
             return
         seg = self.motion.piece(self.t_integrated, stamp)
-        self.motion.integrate_piece(self.integrator, *seg)
-        self.segments.append(seg)
         self.recorder.add_piece(*seg)
-        self.t_integrated = stamp
+        self.log.append(seg)
         horizon = stamp - self.max_age
+        k = 0
+        while k < len(self.log) and self.log[k][0] < horizon:
+            k += 1
+        del self.log[:k]
+        self._take(seg)
+
+    def _take(self, seg):
+        """The piece ``seg`` joins the increments (and the segments, the oldest of which
+        fold into the committed increment)."""
+        if self._integrator is not None:
+            self.motion.integrate_piece(self._integrator, *seg)
+        self.segments.append(seg)
+        self.t_integrated = seg[1]
+        horizon = seg[1] - self.max_age
         while self.segments and self.segments[0][1] < horizon:
             self.motion.integrate_piece(self.committed, *self.segments.pop(0))
 
+    # -- saved states (:mod:`rewind`) ----------------------------------------------------
+    def checkpoint(self):
+        """The increments as they are now (what :meth:`restore` takes back)."""
+        return (clone(self._integrator), clone(self.committed), list(self.segments),
+                self.t_integrated, self.t_step)
+
+    def restore(self, saved):
+        """Back to the increments of a :meth:`checkpoint`; the odometry pieces logged since
+        it are integrated again: the increments of the same odometry without the frames
+        applied after the checkpoint."""
+        integrator, committed, segments, t_integrated, self.t_step = saved
+        self._integrator, self.committed, self.segments = integrator, committed, list(segments)
+        self.t_integrated = t_integrated
+        for seg in self.log:
+            if seg[0] >= t_integrated:
+                self._take(seg)
+
     # -- frames --------------------------------------------------------------------------
     def admit_frame(self, stamp):
-        """Where a frame stamped ``stamp`` goes: :attr:`Status.STALE` (older than the last
-        frame), :attr:`Status.NO_ODOM`, :attr:`Status.QUEUED` (newer than the odometry: call
-        :meth:`queue`) or :attr:`Status.OK` (apply it now)."""
-        if self.t_frame is not None and stamp < self.t_frame:
-            return Status.STALE
+        """Where a frame stamped ``stamp`` goes: :attr:`Status.NO_ODOM`,
+        :attr:`Status.QUEUED` (newer than the odometry: call :meth:`queue`),
+        :attr:`Status.STALE` (older than the last applied frame: late) or :attr:`Status.OK`
+        (apply it now)."""
         if self.t_odom is None:
             return Status.NO_ODOM
-        self.t_frame = stamp
-        return Status.QUEUED if stamp > self.t_odom else Status.OK
+        if stamp > self.t_odom:
+            return Status.QUEUED
+        if self.t_step is not None and stamp < self.t_step:
+            return Status.STALE
+        return Status.OK
 
     def queue(self, stamp, markers):
-        """Keep a frame until the odometry reaches it; True when the queue overflowed and
-        its oldest frame was dropped."""
-        self.pending.append((stamp, markers))
+        """Keep a frame until the odometry reaches it (in stamp order, after the frames of
+        the same stamp); True when the queue overflowed and its oldest frame was dropped."""
+        k = bisect.bisect_right([s for s, _ in self.pending], stamp)
+        self.pending.insert(k, (stamp, markers))
         if len(self.pending) > self.max_queued:
             self.pending.pop(0)
             return True
@@ -123,6 +161,18 @@ class Timeline(object):
             return self.pending.pop(0)
         return None
 
+    @property
+    def integrator(self):
+        """The increment since the last SLAM step up to :attr:`t_integrated` (x, P): the
+        committed increment and the segments after it, integrated in order — after a frame
+        only when asked, so that re-filtered frames do not integrate it each."""
+        if self._integrator is None:
+            integ = clone(self.committed)
+            for seg in self.segments:
+                self.motion.integrate_piece(integ, *seg)
+            self._integrator = integ
+        return self._integrator
+
     def too_old(self, stamp):
         """True when the increments needed to reach ``stamp`` are no longer kept."""
         return self.t_odom - stamp > self.max_age or bool(
@@ -132,16 +182,15 @@ class Timeline(object):
         """The increment from the last SLAM step up to ``stamp`` (an integrator: x, P),
         exactly: the odometry newer than ``stamp`` is integrated again from ``stamp`` on
         into the new current increment, so nothing is counted twice or lost."""
-        upto = copy.deepcopy(self.committed)
-        rest = self.motion.new_integrator()
+        upto = clone(self.committed)
         kept = []
         for a, b, v, extra in self.segments:
             if a < stamp:
                 self.motion.integrate_piece(upto, a, min(b, stamp), v, extra)
             if b > stamp:
-                self.motion.integrate_piece(rest, max(a, stamp), b, v, extra)
                 kept.append((max(a, stamp), b, v, extra))
-        self.integrator = rest
+        self._integrator = None            # built when asked (:attr:`integrator`)
         self.committed = self.motion.new_integrator()
         self.segments = kept
+        self.t_step = stamp
         return upto

@@ -152,9 +152,10 @@ COUNTER_TEXT = {
 }
 #: Log line of each dropping status (``%s``: what was dropped).
 STATUS_TEXT = {
-    Status.STALE: 'dropped %s: older than what was already processed',
+    Status.STALE: 'dropped %s: older than what was already processed (refilter_late_frames off)',
     Status.NON_FINITE: 'dropped %s: non-finite values',
-    Status.TOO_OLD: 'dropped %s: older than the last odometry by more than max_marker_age',
+    Status.TOO_OLD: 'dropped %s: older than the kept history (max_marker_age behind the last '
+                    'odometry, or before a reset / set pose)',
     Status.NO_ODOM: 'dropped %s: no odometry received yet',
     Status.IMPLAUSIBLE: 'dropped %s: twist beyond max_linear_speed / max_angular_speed',
     Status.ZERO_STAMP: 'dropped %s: zero stamp after non-zero ones',
