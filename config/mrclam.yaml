@@ -26,6 +26,9 @@
 # the factors were chosen by a sweep of along x2-x6 and across x1-x3 on all five robots (EKF
 # aligned ATE, mean over robots 0.209 at x2/x1, 0.166 at x4/x2, flat beyond); the batch
 # smoother of bench/mrclam improves from the same inflation.
+# run_offline --config config/mrclam.yaml reads this file too: no odomNoise.
+noise: false
+
 calibration:
   description: MRCLAM Dataset 7 barcode camera (range/bearing), no bias; sigma along the line of
     sight (polyZ_dev, of |z'|) = 4 x the robust fit, across it (polyX_dev, of |x'|) = 2 x the

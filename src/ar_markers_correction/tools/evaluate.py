@@ -19,6 +19,35 @@ from ar_markers_correction.tools import bag_io
 
 DEFAULT_TOPICS = {'truth': '/odom', 'estimate': '/turtlebotEKF/pose', 'odom': '/odomNoise',
                   'map': '/turtlebotEKF/map'}
+#: A recorded run's own ground truth (MRCLAM's Vicon, run_offline carries it): the truth
+#: when the bag has it and no truth topic is given.
+GROUND_TRUTH_TOPIC = '/ground_truth/odom'
+#: The odometry topic the EKF reads when no odomNoise runs.
+EKF_ODOM_INPUT = '/odom'
+
+
+def choose_truth_topic(topics, truth_topic=None):
+    """``(truth topic, warnings)`` for a bag with ``topics`` ({topic: ...}): the given one, else
+    :data:`GROUND_TRUTH_TOPIC` when present, else ``/odom``. A warning when the truth is the
+    odometry the EKF itself read (``/odom`` and no ``/odomNoise``: the errors are then
+    against the EKF's own input, not a ground truth), or when a ground truth is in the bag
+    but another topic was chosen."""
+    chosen = truth_topic or (GROUND_TRUTH_TOPIC if GROUND_TRUTH_TOPIC in topics
+                             else DEFAULT_TOPICS['truth'])
+    warnings = []
+    if chosen == EKF_ODOM_INPUT and DEFAULT_TOPICS['odom'] not in topics:
+        warnings.append('the truth topic %s is the odometry the EKF read (no %s in the bag): '
+                        'unless it is exact (a simulation), the errors are against the EKF\'s '
+                        'own input, not a ground truth%s' % (
+                            chosen, DEFAULT_TOPICS['odom'],
+                            '; the bag has %s' % GROUND_TRUTH_TOPIC
+                            if GROUND_TRUTH_TOPIC in topics else ''))
+    elif GROUND_TRUTH_TOPIC in topics and chosen != GROUND_TRUTH_TOPIC:
+        warnings.append('the bag has a ground truth on %s, but %s is used as the truth'
+                        % (GROUND_TRUTH_TOPIC, chosen))
+    return chosen, warnings
+
+
 #: Where ``sim_bag`` writes the true marker map; used when no world / topic is given.
 DEFAULT_TRUTH_MAP_TOPIC = '/ground_truth/markers'
 
@@ -45,8 +74,8 @@ def _as_xyz(value):
     return a[:3].copy() if a.size >= 3 else np.append(a[:2], 0.0)
 
 
-def load_run(path, truth_topic=DEFAULT_TOPICS['truth'],
-             estimate_topic=DEFAULT_TOPICS['estimate'], odom_topic=DEFAULT_TOPICS['odom'],
+def load_run(path, truth_topic=None,
+             estimate_topic=DEFAULT_TOPICS['estimate'], odom_topic=None,
              map_topic=DEFAULT_TOPICS['map'], world=None, truth_map_topic=None):
     """Read a run from a bag: the three trajectories, the final map and the true map.
 
@@ -55,7 +84,9 @@ def load_run(path, truth_topic=DEFAULT_TOPICS['truth'],
     path : str
         The bag.
     truth_topic, estimate_topic, odom_topic : str
-        nav_msgs/Odometry topics (``estimate_topic`` or ``odom_topic`` may be absent).
+        nav_msgs/Odometry topics (``estimate_topic`` or ``odom_topic`` may be absent);
+        ``truth_topic`` None: :func:`choose_truth_topic`; ``odom_topic`` None: ``/odomNoise``,
+        or ``/odom`` in a bag without it (no odomNoise ran: the EKF read ``/odom``).
     map_topic : str
         The EKF's LandmarkArray (may be absent).
     world : str, optional
@@ -83,8 +114,13 @@ def load_run(path, truth_topic=DEFAULT_TOPICS['truth'],
     maps = {'map': map_topic}
     if world is None:
         maps['truth_map'] = truth_map_topic or DEFAULT_TRUTH_MAP_TOPIC
+    topics = bag_io.bag_topics(path)
+    truth_topic, warnings = choose_truth_topic(topics, truth_topic)
+    if odom_topic is None:
+        odom_topic = DEFAULT_TOPICS['odom'] if DEFAULT_TOPICS['odom'] in topics else EKF_ODOM_INPUT
     run = bag_io.read_run(path, {'truth': truth_topic, 'estimate': estimate_topic,
                                  'odom': odom_topic}, maps)
+    run['warnings'] = warnings
     for name in ('truth', 'estimate', 'odom'):
         run[name] = _sorted_track(run[name])
     topics_seen = ', '.join('%s (%s)' % (k, v[0]) for k, v in sorted(run['topics'].items()))
@@ -117,8 +153,8 @@ def _set_truth_map(run, world, truth_map_topic):
         run['truth_map_source'] = None
 
 
-def evaluate_bag(path, truth_topic=DEFAULT_TOPICS['truth'],
-                 estimate_topic=DEFAULT_TOPICS['estimate'], odom_topic=DEFAULT_TOPICS['odom'],
+def evaluate_bag(path, truth_topic=None,
+                 estimate_topic=DEFAULT_TOPICS['estimate'], odom_topic=None,
                  map_topic=DEFAULT_TOPICS['map'], world=None, truth_map_topic=None,
                  out_dir=None, plot=True, max_gap=DEFAULT_MAX_GAP, rpe_delta_s=1.0,
                  rpe_delta_m=1.0, probability=0.95, label=None):
@@ -138,6 +174,9 @@ def evaluate_bag(path, truth_topic=DEFAULT_TOPICS['truth'],
     run = load_run(path, truth_topic, estimate_topic, odom_topic, map_topic, world,
                    truth_map_topic)
     report = evaluate_run(run, max_gap, rpe_delta_s, rpe_delta_m, probability)
+    report['truth_topic'] = run['requested']['truth']
+    report['truth_warnings'] = list(run['warnings'])
+    report['warnings'] = report['truth_warnings'] + report.get('warnings', [])
     if label:
         run['label'] = label
     if out_dir is not None:
@@ -151,9 +190,12 @@ def build_parser():
         'recorded run against its ground truth (ATE raw / SE(2)-aligned, RPE, heading, map, '
         'NEES).')
     ap.add_argument('bag', help='the recorded run (RUN.bag)')
-    ap.add_argument('--truth-topic', default=DEFAULT_TOPICS['truth'])
+    ap.add_argument('--truth-topic', default=None, help='nav_msgs/Odometry of the truth '
+                    '(default: %s when in the bag, else %s)'
+                    % (GROUND_TRUTH_TOPIC, DEFAULT_TOPICS['truth']))
     ap.add_argument('--estimate-topic', default=DEFAULT_TOPICS['estimate'])
-    ap.add_argument('--odom-topic', default=DEFAULT_TOPICS['odom'])
+    ap.add_argument('--odom-topic', default=None, help='the odometry to compare (default: '
+                    '/odomNoise, or /odom in a bag without it)')
     ap.add_argument('--map-topic', default=DEFAULT_TOPICS['map'])
     g = ap.add_mutually_exclusive_group()
     g.add_argument('--world', help='world YAML with the true markers (config/worlds/*.yaml)')
@@ -181,6 +223,8 @@ def main(argv=None):
     except (ValueError, IOError, OSError) as err:
         sys.stderr.write('evaluate: %s\n' % err)
         return 2
+    for warning in report['truth_warnings']:
+        sys.stderr.write('evaluate: WARNING: %s\n' % warning)
     if args.json:
         sys.stdout.write(json.dumps(jsonable(report), indent=1, sort_keys=True) + '\n')
     else:

@@ -4,7 +4,11 @@ The same cores the nodes wrap, through :class:`pipeline_runner.PipelineRunner`, 
 message builders (:mod:`nodes.messages`) process the input in the
 order of the message stamps, many times faster than real time. The output bag has the topics
 of a live replay (``/odom``, ``/odomNoise``, ``/correctedPosition``, ``/turtlebotEKF/pose``,
-``/turtlebotEKF/map``, ``/ground_truth/markers``), so ``scripts/evaluate`` reads both alike.
+``/turtlebotEKF/map``) and every ``/ground_truth/*`` topic of the input (the simulator's
+``/ground_truth/markers``, MRCLAM's Vicon ``/ground_truth/odom``), so ``scripts/evaluate``
+reads both alike. The map is written when its landmark set changes, at most every
+``map_period`` seconds of stamps otherwise, and once at the end (the live node publishes it
+after every frame; written so, a 30 min MRCLAM run made a 200 MB bag of maps).
 
 Differences from a live replay (what the agreement test tolerates): live, a marker frame
 reaches the EKF after the corrector's latency, possibly after newer odometry, and the pose
@@ -37,11 +41,16 @@ from ar_markers_correction.nodes.messages import (map_msg, noisy_odometry_msg, p
                                                   pose_msg, smoothed_map_msg)
 
 
-def _input_messages(bag_path, odom_topic, markers_topic, truth_topic):
+#: Input topics copied to the output as they are (the ground truth of a recorded run).
+TRUTH_PREFIX = '/ground_truth/'
+
+
+def _input_messages(bag_path, odom_topic, markers_topic, truth_topics):
     """Input messages sorted by stamp; at equal stamps odometry goes first (as live)."""
     items = []
     with rosbag.Bag(bag_path) as bag:
-        for topic, msg, t in bag.read_messages([odom_topic, markers_topic, truth_topic]):
+        topics = [odom_topic, markers_topic] + list(truth_topics)
+        for topic, msg, t in bag.read_messages(topics):
             if topic == markers_topic:
                 if not msg.markers:
                     continue
@@ -58,10 +67,13 @@ def _input_messages(bag_path, odom_topic, markers_topic, truth_topic):
 class _Replay(object):
     """One offline run: the runner, the output bag (or None) and what the result collects."""
 
-    def __init__(self, runner, out, odom_topic):
+    def __init__(self, runner, out, odom_topic, map_period=0.5):
         self.runner = runner
         self.out = out
         self.odom_topic = odom_topic
+        self.map_period = float(map_period)
+        self.map_written = (None, None)       # (stamp (s), landmark count) of the last map
+        self.map_due = None                   # stamp of an applied frame not yet written
         self.delay = rospy.Duration.from_sec(float(runner.ekf.option('odom_delay')))
         sigma = runner.noise_params
         self.twist_cov = planar_covariance_6x6(
@@ -92,12 +104,12 @@ class _Replay(object):
             t = msg.header.stamp
             applied = result.last_applied()
             if applied is not None:
-                self.write('/turtlebotEKF/map', map_msg(rospy.Time.from_sec(applied), 'map',
-                                                        ekf.map_entries()), t)
+                self.map_at(applied, t)
             self.write(self.odom_topic, msg, t)
             npose, ncov, v, w = noisy
-            self.write('/odomNoise', noisy_odometry_msg(t, 'odom_noise', 'base_link', npose,
-                                                        ncov, v, w, self.twist_cov), t)
+            if self.runner.noisy is not None:    # no odomNoise node, no /odomNoise (as live)
+                self.write('/odomNoise', noisy_odometry_msg(
+                    t, 'odom_noise', 'base_link', npose, ncov, v, w, self.twist_cov), t)
             self.write('/turtlebotEKF/pose', pose_msg(t + self.delay, 'map', 'base_link', pose,
                                                       cov, *ekf.velocity_estimate()), t)
 
@@ -111,8 +123,24 @@ class _Replay(object):
         result = self.runner.frame(stamp, corrected)
         self.write('/correctedPosition', points_msg(mstamp, 'base_link', corrected), mstamp)
         if result.status is Status.OK and self.out:
-            self.write('/turtlebotEKF/map', map_msg(mstamp, 'map', self.runner.ekf.map_entries()),
-                       mstamp)
+            self.map_at(mstamp.to_sec(), mstamp)
+
+    def map_at(self, stamp, t, final=False):
+        """The map after a frame stamped ``stamp`` (s), written at bag time ``t`` when its
+        landmark set changed, ``map_period`` passed since the last one, or ``final``."""
+        n = self.runner.ekf.landmark_count()
+        last, last_n = self.map_written
+        if not (final or n != last_n or last is None or stamp - last >= self.map_period):
+            self.map_due = (stamp, t)
+            return
+        self.write('/turtlebotEKF/map', map_msg(rospy.Time.from_sec(stamp), 'map',
+                                                self.runner.ekf.map_entries()), t)
+        self.map_written, self.map_due = (stamp, n), None
+
+    def finish(self):
+        """The map of the last applied frame, if it was not written yet."""
+        if self.out and self.map_due is not None:
+            self.map_at(self.map_due[0], self.map_due[1], final=True)
 
     def result(self):
         ekf = self.runner.ekf
@@ -133,9 +161,13 @@ class _Replay(object):
 
 
 def run_bag(in_bag, out_bag=None, progress=None, odom_topic='/odom',
-            markers_topic='/ar_detector/ar_markers', truth_topic='/ground_truth/markers',
-            smooth=False, smoother_key_spacing=1.0, **runner_args):
+            markers_topic='/ar_detector/ar_markers', truth_topics=None,
+            smooth=False, smoother_key_spacing=1.0, map_period=0.5, **runner_args):
     """Run the pipeline on ``in_bag``; write the outputs to ``out_bag`` when given.
+
+    ``truth_topics``: the input topics copied to the output (default: every
+    ``/ground_truth/*`` topic of the bag); ``map_period``: s of stamps between two map
+    messages of an unchanged landmark set (the module docstring).
 
     ``runner_args`` go to :class:`pipeline_runner.PipelineRunner` (seed, ekf_params,
     noise_params, correction, calibration_file, accepted_ids, max_range, mount_args, noise).
@@ -150,19 +182,25 @@ def run_bag(in_bag, out_bag=None, progress=None, odom_topic='/odom',
         ``smoothed_cov`` at ``t``.
     """
     runner = PipelineRunner(history=smooth, **runner_args)
-    items = _input_messages(in_bag, odom_topic, markers_topic, truth_topic)
+    if truth_topics is None:
+        with rosbag.Bag(in_bag) as bag:
+            truth_topics = sorted(k for k in bag.get_type_and_topic_info().topics
+                                  if k.startswith(TRUTH_PREFIX))
+    truth_topics = set(truth_topics)
+    items = _input_messages(in_bag, odom_topic, markers_topic, truth_topics)
     out = rosbag.Bag(out_bag, 'w') if out_bag else None
-    replay = _Replay(runner, out, odom_topic)
+    replay = _Replay(runner, out, odom_topic, map_period)
     try:
         for k, (stamp, _, _, topic, msg) in enumerate(items):
             if progress is not None and k % 500 == 0:
                 progress(k / float(max(1, len(items))))
-            if topic == truth_topic:
+            if topic in truth_topics:
                 replay.write(topic, msg, rospy.Time.from_sec(stamp))
             elif topic == odom_topic:
                 replay.odom(stamp, msg)
             else:
                 replay.frame(stamp, msg)
+        replay.finish()
         res = replay.result()
         if smooth and len(replay.ts):
             replay.smooth(res, smoother_key_spacing)

@@ -1,0 +1,105 @@
+"""The real-data path by the command line (issue 15): ``run_offline --config config/mrclam.yaml``
+then ``evaluate`` on the first minutes of MRCLAM Dataset 7 robot 1 give the Python API's
+figures; the output carries the Vicon truth, evaluate takes it (and warns when the truth is the
+EKF's own odometry), the map is written when it changes, and a config file is checked.
+
+Skipped without the dataset (../shared/data/mrclam) or the built messages.
+"""
+import json
+import os
+
+import numpy as np
+import pytest
+
+rosbag = pytest.importorskip('rosbag')
+pytest.importorskip('ar_markers_correction.msg')
+
+from ar_markers_correction.datasets import mrclam  # noqa: E402
+from ar_markers_correction.evaluation.evaluation import evaluate_run  # noqa: E402
+from ar_markers_correction.tools import evaluate, mrclam_bag, offline, run_offline  # noqa: E402
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+DATA = mrclam.find_dataset(dirs=mrclam.DATASET_DIRS + (
+    os.path.join(ROOT, '..', 'shared', 'data', 'mrclam'),))
+CONFIG = os.path.join(ROOT, 'config', 'mrclam.yaml')
+pytestmark = pytest.mark.skipif(DATA is None, reason='MRCLAM Dataset 7 not found')
+ROWS = {'Measurement': 1500, 'Odometry': 6000, 'Groundtruth': 12000}    # the first ~3 min
+
+
+@pytest.fixture(scope='module')
+def in_bag(tmp_path_factory):
+    path = str(tmp_path_factory.mktemp('mrclam') / 'robot1.bag')
+    mrclam_bag.write_bag(mrclam.convert(DATA, 1, max_rows=ROWS), path)
+    return path
+
+
+@pytest.fixture(scope='module')
+def cli_run(in_bag, tmp_path_factory):
+    out = str(tmp_path_factory.mktemp('cli') / 'out.bag')
+    assert run_offline.main([in_bag, out, '--config', CONFIG]) == 0
+    return out
+
+
+def test_the_cli_gives_the_python_api_figures(in_bag, cli_run, capsys):
+    cfg = mrclam.load_config(CONFIG)
+    api = offline.run_bag(in_bag, None, **mrclam.runner_args(cfg))
+    with rosbag.Bag(cli_run) as b:
+        cli_pose = np.array([[m.pose.pose.position.x, m.pose.pose.position.y]
+                             for _, m, _ in b.read_messages(['/turtlebotEKF/pose'])])
+    assert cli_pose.shape == api['pose'][:, :2].shape and len(cli_pose) > 1000
+    assert np.allclose(cli_pose, api['pose'][:, :2], rtol=0, atol=1e-9)
+    # evaluate OUT.bag: the Vicon truth carried to the output, taken without being asked
+    assert evaluate.main([cli_run, '--json', '--no-plot']) == 0
+    printed = capsys.readouterr()
+    report = json.loads(printed.out)
+    assert report['truth_topic'] == '/ground_truth/odom' and report['truth_warnings'] == []
+    assert 'WARNING' not in printed.err
+    # the same figure from the input bag's truth and the API's poses
+    run = evaluate.load_run(in_bag, truth_topic='/ground_truth/odom', odom_topic='/odom')
+    run['estimate'] = dict(run['truth'], t=api['t'], poses=api['pose'],
+                           covariances=api['cov'], n_samples=len(api['t']))
+    ref = evaluate_run(run)['trajectories']['estimate']['ate_aligned']['rmse']
+    got = report['trajectories']['estimate']['ate_aligned']['rmse']
+    assert got == pytest.approx(ref, rel=1e-6) and 0.02 < got < 1.0
+
+
+def test_evaluate_warns_when_the_truth_is_the_ekf_s_own_odometry(cli_run, capsys):
+    assert evaluate.main([cli_run, '--truth-topic', '/odom', '--json', '--no-plot']) == 0
+    printed = capsys.readouterr()
+    assert 'WARNING: the truth topic /odom is the odometry the EKF read' in printed.err
+    assert '/ground_truth/odom' in printed.err
+    assert json.loads(printed.out)['truth_warnings']
+
+
+def test_the_map_is_written_when_it_changes_not_per_message(in_bag, cli_run):
+    with rosbag.Bag(cli_run) as b:
+        maps = [(m.header.stamp.to_sec(), len(m.landmarks))
+                for _, m, _ in b.read_messages(['/turtlebotEKF/map'])]
+        frames = b.get_message_count('/correctedPosition')
+    t = np.array([s for s, _ in maps])
+    n = np.array([k for _, k in maps])
+    assert len(maps) < 0.5 * frames
+    grew = np.nonzero(np.diff(n))[0] + 1
+    # every change of the landmark set is written; otherwise at most one per map_period
+    # (and the last applied frame's map at the end)
+    assert np.all(np.diff(t)[:-1][np.diff(n)[:-1] == 0] >= 0.5 - 1e-9)
+    assert len(grew) == len(set(n)) - 1
+    final = offline.run_bag(in_bag, None, **mrclam.runner_args(mrclam.load_config(CONFIG)))
+    assert n[-1] == len(final['landmarks'])
+
+
+def test_a_config_with_an_unknown_setting_is_refused(tmp_path, in_bag, capsys):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('max_rang: 8.5\n')
+    assert run_offline.main([in_bag, str(tmp_path / 'o.bag'), '--config', str(bad)]) == 2
+    assert 'unknown setting(s) max_rang' in capsys.readouterr().err
+
+
+def test_command_line_options_override_the_config(tmp_path):
+    args = run_offline.build_parser().parse_args(['a.bag', 'b.bag', '--config', CONFIG,
+                                                  '--max-range', '3.0', '--noise-seed', '4'])
+    cfg = run_offline.settings(args)
+    assert cfg['max_range'] == 3.0 and cfg['noise_seed'] == 4
+    assert cfg['noise'] is False and cfg['mount']['cam_x'] == 0.0
+    assert cfg['ekf']['odom_delay'] == pytest.approx(0.22)
+    assert cfg['accepted_ids'] == list(range(6, 21))
