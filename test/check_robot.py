@@ -233,6 +233,14 @@ class TestRobotMode(unittest.TestCase):
     def wait_run_time(self, t, what):
         wait_until(lambda: self.run_time() >= t, 4.0 * TIMEOUT, what)
 
+    def wait_pose_time(self, t, what):
+        """Wait until the EKF's newest pose refers to run time ``t`` or later (a loaded
+        machine: the node may be seconds behind the clock with its odometry queue)."""
+        def caught_up():
+            poses = self.rec.copy('poses')
+            return bool(poses) and poses[-1][1].header.stamp.to_sec() - SIM_T0 >= t
+        wait_until(caught_up, 4.0 * TIMEOUT, what)
+
     def poses_after(self, n, count, name='poses'):
         """Wait for ``count`` poses after the ``n`` first; the last of them."""
         wait_until(lambda: len(self.rec.copy(name)) >= n + count, TIMEOUT,
@@ -264,6 +272,7 @@ class TestRobotMode(unittest.TestCase):
             self.check_localization()
         if 'services' in self.phases:
             self.wait_run_time(self.duration + 1.0, 'the robot to park')
+            self.wait_pose_time(self.duration + 0.5, 'the EKF to reach the parked robot')
             self.check_services()
 
     def check_tf(self):
