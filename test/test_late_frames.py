@@ -106,16 +106,24 @@ def test_the_recorded_history_is_the_in_order_one(inputs):
     assert np.allclose(sa.pose, sb.pose, rtol=0, atol=1e-9)
 
 
-def test_localization_mode_refilters_too(inputs):
+@pytest.mark.parametrize('add', [False, True])
+def test_localization_mode_refilters_too(inputs, add):
+    """On the map of the run (with ``add``: two of its landmarks left out, added on the way
+    as fixed landmarks, which the saved states must not share)."""
     odom, frames = inputs
     mapped = run(deliver(odom, frames, np.zeros(len(frames))))
     prior = mapped.map_entries()
-    params = {'mode': 'localization'}
+    if add:
+        for mid in list(prior)[-2:]:
+            del prior[mid]
+    params = {'mode': 'localization', 'localization_add_landmarks': add}
     on_time = run(deliver(odom, frames, np.zeros(len(frames))), params, prior=prior)
     late = run(deliver(odom, frames, delays(len(frames), 1.0, seed=8)), params, prior=prior)
     assert on_time.localized()[0] and late.localized()[0]
     c_on, c_late = on_time.counters(), late.counters()
     assert c_late['markers_refiltered'] > 0
-    for k in ('updates', 'gated', 'localized', 'kidnaps'):
+    for k in ('updates', 'gated', 'localized', 'kidnaps', 'landmarks_added'):
         assert c_late[k] == c_on[k], k
+    assert c_on['landmarks_added'] == (2 if add else 0)
+    assert late.landmark_count() == on_time.landmark_count()
     assert np.allclose(state(late), state(on_time), rtol=0, atol=1e-9)

@@ -123,11 +123,21 @@ class MapLocalizer(object):
 
     # -- state ---------------------------------------------------------------------------
     def clone(self, counters):
-        """A copy that later frames do not change, counting into ``counters``; the map's
-        arrays are shared (:meth:`ConsideredMap.add` replaces them, never writes into them)."""
-        memo = {id(self.counters): counters, id(self.map.C): self.map.C,
-                id(self.map.means): self.map.means}
-        return copy.deepcopy(self, memo)
+        """A copy that later frames do not change, counting into ``counters``. Shared with
+        the original: the map's arrays (:meth:`ConsideredMap.add` replaces them, never writes
+        into them) and the window's frames (never changed once made)."""
+        out = copy.copy(self)
+        out.counters = counters
+        out.map = copy.copy(self.map)
+        out.map.ids, out.map.index = list(self.map.ids), dict(self.map.index)
+        out.window = copy.copy(self.window)
+        out.all_gated, out.some_gated = list(self.all_gated), list(self.some_gated)
+        if self.filter is not None:
+            out.filter = copy.copy(self.filter)
+            out.filter.map = out.map
+            out.filter.x, out.filter.P = self.filter.x.copy(), self.filter.P.copy()
+            out.filter.P_rL = self.filter.P_rL.copy()
+        return out
 
     def localized(self):
         return self.filter is not None
