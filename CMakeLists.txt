@@ -40,6 +40,7 @@ catkin_install_python(PROGRAMS
   scripts/corrected_markers_viz.py
   scripts/dataGetter.py
   scripts/demo
+  scripts/estimate_noise
   scripts/evaluate
   scripts/fit_calibration
   scripts/generate_aruco_models
