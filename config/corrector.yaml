@@ -13,3 +13,4 @@ max_markers_per_frame: 100   # markers of one MarkerArray corrected at most; the
 markers_rate_min: 0.0        # Hz, /diagnostics warns when the detections arrive slower (0 = off)
 max_clock_lead: 5.0          # s, a message stamped further ahead of the wall clock is refused (not with sim time)
 max_stamp_delay: 2.0         # s, /diagnostics reports stamps further behind the clock (not refused)
+latency_window: 500          # the last N messages of the latency statistics on /diagnostics (stamp to output)

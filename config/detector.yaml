@@ -8,3 +8,6 @@ min_marker_distance_rate: 0.01    # OpenCV's minMarkerDistanceRate (its default 
 lazy: true                        # process images only while /ar_detector/* has subscribers
 poll_period: 1.0                  # s, wall clock, between two subscriber-count checks
 error_period: 5.0                 # s between two error messages of one kind
+max_clock_lead: 5.0               # s, an image stamped further ahead of the wall clock is refused (not with sim time)
+max_stamp_delay: 2.0              # s, /diagnostics reports stamps further behind the clock (not refused)
+latency_window: 500               # the last N messages of the latency statistics on /diagnostics (stamp to output)

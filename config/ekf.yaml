@@ -21,6 +21,7 @@ odom_rate_min: 10.0                       # Hz, /diagnostics warns when odom arr
 markers_rate_min: 0.0                     # Hz, ... when correctedPosition arrives slower (0 = off)
 max_clock_lead: 5.0                       # s, a message stamped further ahead of the wall clock is refused (not with sim time)
 max_stamp_delay: 2.0                      # s, /diagnostics reports stamps further behind the clock (not refused)
+latency_window: 500                       # the last N messages of the latency statistics on /diagnostics (stamp to output)
 # -- EKF-SLAM
 initial_pose: [0.0, 0.0, 0.0]             # x (m), y (m), yaw (rad) of the start in the map frame
 initial_pose_sigma: [0.001, 0.001, 0.001] # std devs of the initial pose

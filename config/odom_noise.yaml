@@ -10,6 +10,7 @@ start_at_first_odom: true   # start the noisy pose at the first /odom pose (0 on
 odom_rate_min: 10.0    # Hz, /diagnostics warns when /odom arrives slower (0 = off)
 max_clock_lead: 5.0    # s, a message stamped further ahead of the wall clock is refused (not with sim time)
 max_stamp_delay: 2.0   # s, /diagnostics reports stamps further behind the clock (not refused)
+latency_window: 500    # the last N messages of the latency statistics on /diagnostics (stamp to output)
 # plausibility of /odom (the EKF has the same limits)
 max_linear_speed: 1.4  # m/s, |v| above this is refused (Kobuki 0.7 m/s x 2)
 max_angular_speed: 6.3 # rad/s, |w| above this is refused (Kobuki 3.14 rad/s x 2)

@@ -56,3 +56,13 @@ def test_a_stamp_ahead_of_the_running_clock_is_refused_and_none_without_a_clock(
     assert h.receive(105.001, now=100.0) == FUTURE_OF_CLOCK
     assert h.receive(1e9, now=0.0) is None          # no clock running (sim time before /clock)
     assert h.refused == {FUTURE_OF_CLOCK: 1}
+
+
+def test_a_resubscription_forgets_the_sequence_numbers_without_counting_a_loss():
+    h = InputHealth('image')
+    for seq in (1, 2, 3):
+        h.receive(0.1 * seq, seq, '/camera')
+    h.resubscribed()                     # lazy detector: nobody listened for a while
+    h.receive(5.0, 90, '/camera')
+    h.receive(5.1, 92, '/camera')        # one image lost after the new subscription
+    assert dict(h.report(1.0)[2])['lost (sequence gaps)'] == 1

@@ -70,6 +70,12 @@ class InputHealth(object):
             return FUTURE_OF_CLOCK
         return None
 
+    def resubscribed(self):
+        """The subscription was made anew (a lazy node): the messages published while it was
+        off are not lost, the next sequence numbers start afresh."""
+        with self.lock:
+            self._seq.clear()
+
     def use(self):
         """The last message received was used."""
         with self.lock:

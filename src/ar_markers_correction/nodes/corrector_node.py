@@ -43,7 +43,9 @@ Publishers
 /diagnostics (diagnostic_msgs/DiagnosticArray), 1 Hz
     Its counters: accepted, rejected by reason, dropped by reason;
     WARN while something is being dropped. The input (``input_monitor``): ERROR while every
-    frame is refused, WARN on refusals; its rate and stamp delay.
+    frame is refused, WARN on refusals; its rate and stamp delay. Latency
+    (``latency_monitor``): p50 / p99 / max of a frame's stamp to its /correctedPosition over
+    the last ``~latency_window`` (int, 500) frames.
 /correctedPosition (ar_markers_correction/PointArray)
     Accepted markers in ``~target_frame``: corrected position and per-axis standard
     deviation (the covariance diag(σ²) rotated by the mount rotation, see
@@ -64,11 +66,15 @@ from ar_markers_correction.core.corrector import (MarkerCorrector, REJECTION_REA
                                                   transform_marker)
 from ar_markers_correction.nodes import params
 from ar_markers_correction.nodes.input_monitor import InputMonitor
+from ar_markers_correction.nodes.latency_monitor import LatencyMonitor
 from ar_markers_correction.nodes.ros_util import Diagnostics, DropCounter, get_params
 from ar_markers_correction.core.transforms import quaternion_to_matrix
 
 OPTIONS = params.CORRECTOR
 DEFAULTS = OPTIONS.defaults()
+
+#: The latency stage on /diagnostics: a MarkerArray's (image) stamp to its /correctedPosition.
+LATENCY_STAGE = 'detection stamp to correctedPosition'
 
 REASON_TEXT = {
     'unknown_id': 'marker id not in ~accepted_ids',
@@ -119,6 +125,8 @@ class CorrectorNode(object):
             self.drops)
         self.monitor = InputMonitor([('/ar_detector/ar_markers', self.cfg['markers_rate_min'])],
                                     self.cfg['max_clock_lead'], self.cfg['max_stamp_delay'])
+        self.latency = LatencyMonitor((LATENCY_STAGE,), self.cfg['latency_window'],
+                                      self.monitor.updater)
         self.sub = rospy.Subscriber('/ar_detector/ar_markers', MarkerArray, self.on_markers,
                                     queue_size=100)
         rospy.loginfo('ar_marker_corrector: ids %s, range <= %.2f m, %s -> %s, correction %s (%s)',
@@ -209,6 +217,7 @@ class CorrectorNode(object):
             for bp in out.points:
                 bp.position.header.seq = bp.deviation.header.seq = self.published_points
         self.pub.publish(out)
+        self.latency.since(LATENCY_STAGE, msg.markers[0].header.stamp)
         self.published += 1
         self.monitor.use('/ar_detector/ar_markers')
 

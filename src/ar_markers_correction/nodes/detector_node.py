@@ -40,6 +40,12 @@ Publishers
 ~debug_image (sensor_msgs/Image, bgr8)
     The image with outlines, ids, axes and z; drawn only while subscribed.
 
+/diagnostics (diagnostic_msgs/DiagnosticArray), 1 Hz
+    The image input (``input_monitor``: received, used, refused by reason, images lost as
+    sequence gaps, e.g. by the one-image queue while a detection runs; its stamp delay) and
+    the latency (``latency_monitor``): p50 / p99 / max of an image's stamp to its MarkerArray
+    over the last ``~latency_window`` (int, 500) images.
+
 Bad input (unsupported encoding, image size not that of camera_info, no camera_info yet,
 an uncalibrated camera_info) is dropped with a throttled error naming it and a counter per
 reason; the node keeps running and prints the counters when it stops.
@@ -58,12 +64,16 @@ from ar_markers_correction.nodes.detection_msgs import markers_from_detections
 from ar_markers_correction.nodes.image_conversion import (ImageConversionError,
                                                           image_to_detector_input, numpy_to_image)
 from ar_markers_correction.nodes import params
+from ar_markers_correction.nodes.input_monitor import InputMonitor
+from ar_markers_correction.nodes.latency_monitor import LatencyMonitor
 from ar_markers_correction.nodes.ros_util import get_params
 
 OPTIONS = params.DETECTOR
 DEFAULTS = OPTIONS.defaults()
 
 DISTORTION_MODELS = ('plumb_bob', 'rational_polynomial', '')
+#: The latency stage on /diagnostics: an image's stamp to its MarkerArray.
+LATENCY_STAGE = 'image stamp to ar_markers'
 
 
 class _Listener(rospy.SubscribeListener):
@@ -119,6 +129,10 @@ class ArucoDetectorNode(object):
         self.detections = 0
         self.image_sub = None
         self._sub_lock = threading.Lock()
+        self.monitor = InputMonitor([('image', 0.0)], self.cfg['max_clock_lead'],
+                                    self.cfg['max_stamp_delay'])
+        self.latency = LatencyMonitor((LATENCY_STAGE,), self.cfg['latency_window'],
+                                      self.monitor.updater)
         listener = _Listener(self)
         self.pub = rospy.Publisher('~ar_markers', MarkerArray, queue_size=10,
                                    subscriber_listener=listener)
@@ -151,6 +165,7 @@ class ArucoDetectorNode(object):
             if want and self.image_sub is None:
                 self.image_sub = rospy.Subscriber('image', Image, self.on_image, queue_size=1,
                                                   buff_size=2 ** 24)
+                self.monitor.resubscribed('image')
                 rospy.loginfo('%s: subscribed to %s', self.name, self.image_sub.resolved_name)
             elif not want and self.image_sub is not None:
                 rospy.loginfo('%s: nobody listens: unsubscribed from %s', self.name,
@@ -184,32 +199,43 @@ class ArucoDetectorNode(object):
         with self.lock:
             self.info = (int(msg.width), int(msg.height), K, D)
 
+    def _drop(self, reason, text):
+        """The image is dropped: counted (log, /diagnostics)."""
+        self.errors.drop(reason, text)
+        self.monitor.refuse('image', reason)
+
     def on_image(self, msg):
+        if self.monitor.receive('image', msg, msg.header.stamp, msg.header.seq):
+            self.errors.drop('future_of_clock', 'image stamped more than ~max_clock_lead ahead '
+                             'of the clock')
+            return
         with self.lock:
             info = self.info
         if info is None:
-            self.errors.drop('no_camera_info', 'no camera_info received yet on %s'
-                             % rospy.resolve_name('camera_info'))
+            self._drop('no_camera_info', 'no camera_info received yet on %s'
+                       % rospy.resolve_name('camera_info'))
             return
         width, height, K, D = info
         if (width and msg.width != width) or (height and msg.height != height):
-            self.errors.drop('size_mismatch', 'image is %dx%d but camera_info says %dx%d'
-                             % (msg.width, msg.height, width, height))
+            self._drop('size_mismatch', 'image is %dx%d but camera_info says %dx%d'
+                       % (msg.width, msg.height, width, height))
             return
         try:
             img = image_to_detector_input(msg)
         except ImageConversionError as err:
-            self.errors.drop('bad_image', str(err))
+            self._drop('bad_image', str(err))
             return
         try:
             self.detector.set_camera(K, D)
             result = self.detector.detect(img)
         except Exception as err:   # an OpenCV error on a strange image: count it, go on
-            self.errors.drop('detector_error', 'detection failed (%s)' % (err,))
+            self._drop('detector_error', 'detection failed (%s)' % (err,))
             return
         out = markers_from_detections(result, msg.header, self.detector.marker_size,
                                       self.cfg['frame_id'], classes=(Marker, MarkerArray))
         self.pub.publish(out)
+        self.latency.since(LATENCY_STAGE, msg.header.stamp)
+        self.monitor.use('image')
         self.processed += 1
         self.detections += len(out.markers)
         if self.debug_pub.get_num_connections() > 0:

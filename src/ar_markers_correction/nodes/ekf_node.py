@@ -75,7 +75,9 @@ Publishers
     WARN while something is being dropped, and while not localized (with the reason). Per
     input (``input_monitor``): ERROR while every message is refused, WARN on refusals, sequence
     gaps (lost messages) and a rate below ``~odom_rate_min`` / ``~markers_rate_min``; its rate
-    and stamp delay.
+    and stamp delay. Latency (``latency_monitor``, the last ``~latency_window`` messages):
+    p50 / p99 / max of a marker frame's stamp to the first ``~pose`` after it was applied, and
+    of an odometry stamp to its ``~pose``.
 ~pose (nav_msgs/Odometry)
     Robot pose in ``~map_frame`` with its covariance (x, y, yaw filled; z, roll, pitch
     fixed by the planar model: 1e-9) and the filtered twist with its covariance. One per
@@ -137,6 +139,7 @@ from ar_markers_correction.nodes.messages import (landmark_array, landmark_marke
                                                   transform_msg)
 from ar_markers_correction.nodes import params
 from ar_markers_correction.nodes.input_monitor import InputMonitor
+from ar_markers_correction.nodes.latency_monitor import LatencyMonitor
 from ar_markers_correction.nodes.ros_util import Diagnostics, DropCounter, get_params
 
 NODE_OPTIONS = params.EKF_NODE
@@ -161,6 +164,9 @@ STATUS_TEXT = {
     Status.FUTURE: 'dropped %s: stamp too far ahead of the newest accepted one',
 }
 FILTER_CLASS_NAMES = ('TurtlebotVelocityEkf', 'VelocityIntegrator', 'TurtlebotEkfSlam')
+#: The latency stages on /diagnostics: a marker frame's (image) stamp to the first pose
+#: published after the frame was applied, an odometry stamp to its pose.
+DETECTION_TO_POSE, ODOM_TO_POSE = 'detection stamp to pose', 'odometry stamp to pose'
 
 
 def load_filter_classes(path):
@@ -223,6 +229,9 @@ class EkfSlamNode(object):
         self.monitor = InputMonitor([('odom', self.cfg['odom_rate_min']),
                                      ('correctedPosition', self.cfg['markers_rate_min'])],
                                     self.cfg['max_clock_lead'], self.cfg['max_stamp_delay'])
+        self.latency = LatencyMonitor((DETECTION_TO_POSE, ODOM_TO_POSE),
+                                      self.cfg['latency_window'], self.monitor.updater)
+        self.frames_applied = self.latency.awaiting(DETECTION_TO_POSE, self.cfg['latency_window'])
         self.sub_odom = rospy.Subscriber('odom', Odometry, self.on_odom, queue_size=100)
         self.sub_markers = rospy.Subscriber('correctedPosition', PointArray, self.on_markers,
                                             queue_size=20)
@@ -296,6 +305,8 @@ class EkfSlamNode(object):
                 self._publish_map(rospy.Time.from_sec(applied))
             for frame in result.applied:
                 self._report(frame.status, 'marker frame at %.3f s' % frame.stamp)
+                if frame.status is Status.OK:
+                    self.frames_applied.used(frame.stamp)
             self._publish_pose(msg.header.stamp + self.delay)
             if result.status is Status.RESET:
                 self._publish_map(msg.header.stamp)   # the latched map would keep the old one
@@ -318,6 +329,7 @@ class EkfSlamNode(object):
             self._report(result.status, 'marker frame at %.3f s' % stamp.to_sec())
             self._monitored('correctedPosition', result.status)
             if result.status is Status.OK:
+                self.frames_applied.used(stamp.to_sec())
                 # the pose after this update goes out with the next odometry: one pose (and
                 # one map -> odom) per stamp, tf2 refuses a second one (TF_REPEATED_DATA)
                 self._publish_map(stamp)
@@ -402,6 +414,8 @@ class EkfSlamNode(object):
         msg = pose_msg(stamp, self.cfg['map_frame'], self.cfg['base_frame'], pose, cov,
                        *self.filter.velocity_estimate())
         self.pub_pose.publish(msg)
+        self.latency.since(ODOM_TO_POSE, stamp - self.delay)
+        self.frames_applied.published(rospy.get_time())
         self.pub_pose_cov.publish(pose_with_covariance_msg(msg))
         t = stamp.to_sec()
         if self.last_path_t is None or t - self.last_path_t >= self.cfg['path_period'] \

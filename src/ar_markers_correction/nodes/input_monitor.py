@@ -82,6 +82,10 @@ class InputMonitor(object):
     def use(self, topic):
         self.health[topic].use()
 
+    def resubscribed(self, topic):
+        """``topic``'s subscription was made anew (see InputHealth.resubscribed)."""
+        self.health[topic].resubscribed()
+
     def refuse(self, topic, reason):
         self.health[topic].refuse(str(reason))
 

@@ -30,7 +30,9 @@ Publishers
     Its counters: messages, resets, capped steps, seed, dropped by reason;
     WARN while something is being dropped. The /odom input (``input_monitor``): ERROR while
     every message is refused, WARN on refusals, sequence gaps (lost messages) and a rate
-    below ``~odom_rate_min``; its rate and stamp delay.
+    below ``~odom_rate_min``; its rate and stamp delay. Latency (``latency_monitor``): p50 /
+    p99 / max of an /odom stamp to its /odomNoise over the last ``~latency_window`` (int,
+    500) messages.
 /odomNoise (nav_msgs/Odometry)
     The noisy twist (covariance diag(σv², -, -, -, -, σw²)) and the pose integrated from it,
     with the covariance propagated from the injected noise, in ``~frame_id``.
@@ -48,10 +50,13 @@ from ar_markers_correction.nodes.ros_util import Diagnostics, DropCounter, get_p
 from ar_markers_correction.core.transforms import planar_covariance_6x6, quaternion_to_yaw
 from ar_markers_correction.nodes import params
 from ar_markers_correction.nodes.input_monitor import InputMonitor
+from ar_markers_correction.nodes.latency_monitor import LatencyMonitor
 from ar_markers_correction.nodes.messages import noisy_odometry_msg
 
 OPTIONS = params.ODOM_NOISE_NODE
 DEFAULTS = combine('odomNoise', injector_options, OPTIONS).defaults()
+#: The latency stage on /diagnostics: an /odom stamp to its /odomNoise.
+LATENCY_STAGE = 'odom stamp to odomNoise'
 #: Why a message was dropped (``%s``: the last accepted stamp).
 DROP_TEXT = {
     Status.STALE: 'older than the last one (%s s)',
@@ -84,6 +89,8 @@ class OdomNoiseNode(object):
             'capped steps': self.injector.capped, 'seed': self.seed}, self.drops)
         self.monitor = InputMonitor([('/odom', self.cfg['odom_rate_min'])],
                                     self.cfg['max_clock_lead'], self.cfg['max_stamp_delay'])
+        self.latency = LatencyMonitor((LATENCY_STAGE,), self.cfg['latency_window'],
+                                      self.monitor.updater)
         self.sub = rospy.Subscriber('/odom', Odometry, self.on_odom, queue_size=100)
         rospy.loginfo('odomNoise: sigma_v %.3f m/s, sigma_w %.3f rad/s, seed %d',
                       self.cfg['sigma_v'], self.cfg['sigma_w'], seed)
@@ -110,6 +117,7 @@ class OdomNoiseNode(object):
         self.pub.publish(noisy_odometry_msg(msg.header.stamp, self.cfg['frame_id'],
                                             self.cfg['child_frame_id'], pose, cov, step.v,
                                             step.w, self.twist_cov))
+        self.latency.since(LATENCY_STAGE, msg.header.stamp)
 
     def spin(self):
         rospy.spin()

@@ -47,6 +47,9 @@ EKF_NODE = OptionTable('turtlebotEKF node', [
     option('max_stamp_delay', 2.0,
            's, /diagnostics reports stamps further behind the clock (not refused)',
            group='input monitoring'),
+    option('latency_window', 500,
+           'the last N messages of the latency statistics on /diagnostics (stamp to output)',
+           group='latency'),
 ])
 
 #: The node's own options (frames); the injector's are ``core.odom_noise.OPTIONS``.
@@ -61,6 +64,9 @@ ODOM_NOISE_NODE = OptionTable('odomNoise node', [
     option('max_stamp_delay', 2.0,
            's, /diagnostics reports stamps further behind the clock (not refused)',
            group='input monitoring'),
+    option('latency_window', 500,
+           'the last N messages of the latency statistics on /diagnostics (stamp to output)',
+           group='latency'),
 ])
 
 CORRECTOR = OptionTable('corrector', [
@@ -95,6 +101,9 @@ CORRECTOR = OptionTable('corrector', [
     option('max_stamp_delay', 2.0,
            's, /diagnostics reports stamps further behind the clock (not refused)',
            group='input monitoring'),
+    option('latency_window', 500,
+           'the last N messages of the latency statistics on /diagnostics (stamp to output)',
+           group='latency'),
 ])
 
 DETECTOR = OptionTable('detector', [
@@ -114,6 +123,15 @@ DETECTOR = OptionTable('detector', [
     option('poll_period', 1.0, 's, wall clock, between two subscriber-count checks',
            group='detector'),
     option('error_period', 5.0, 's between two error messages of one kind', group='detector'),
+    option('max_clock_lead', 5.0,
+           's, an image stamped further ahead of the wall clock is refused (not with sim time)',
+           group='input monitoring'),
+    option('max_stamp_delay', 2.0,
+           's, /diagnostics reports stamps further behind the clock (not refused)',
+           group='input monitoring'),
+    option('latency_window', 500,
+           'the last N messages of the latency statistics on /diagnostics (stamp to output)',
+           group='latency'),
 ])
 
 #: simulator_node.py
