@@ -91,6 +91,7 @@ Publishers
 ~path (nav_msgs/Path)
 ~landmarks (visualization_msgs/MarkerArray)
     Per landmark: a cylinder at the estimate, its id as text, its 95 % covariance ellipse.
+    Built only while someone subscribes (a new subscriber gets the latest map's at once).
 ~map (ar_markers_correction/LandmarkArray, latched)
     Ids, estimates and covariances of the landmarks, for tools.
 ~path_smoothed (nav_msgs/Path, latched), ~map_smoothed (LandmarkArray, latched)
@@ -186,6 +187,17 @@ def load_filter_classes(path):
     return found
 
 
+class _OnSubscribe(rospy.SubscribeListener):
+    """Calls ``fn()`` when a subscriber connects."""
+
+    def __init__(self, fn):
+        super(_OnSubscribe, self).__init__()
+        self.fn = fn
+
+    def peer_subscribe(self, topic_name, topic_publish, peer_publish):
+        self.fn()
+
+
 def odometry_pose(msg):
     """``(x, y, yaw)`` of a nav_msgs/Odometry's pose."""
     p = msg.pose.pose
@@ -265,7 +277,10 @@ class EkfSlamNode(object):
         self.pub_pose_cov = rospy.Publisher('~pose_with_covariance', PoseWithCovarianceStamped,
                                             queue_size=50)
         self.pub_path = rospy.Publisher('~path', Path, queue_size=1, latch=True)
-        self.pub_landmarks = rospy.Publisher('~landmarks', MarkerArray, queue_size=1, latch=True)
+        # the display's MarkerArray costs ~0.7 ms per landmark: built only while subscribed
+        self.latest_map = None
+        self.pub_landmarks = rospy.Publisher('~landmarks', MarkerArray, queue_size=1, latch=True,
+                                             subscriber_listener=_OnSubscribe(self._landmarks))
         self.pub_map = rospy.Publisher('~map', LandmarkArray, queue_size=1, latch=True)
         self.tf_broadcaster = tf2_ros.TransformBroadcaster() if self.cfg['publish_tf'] else None
         if self.cfg['map_file'] and not self.localization:   # the lab's map stays as it is
@@ -447,7 +462,16 @@ class EkfSlamNode(object):
     def _publish_map(self, stamp):
         arr = map_msg(stamp, self.cfg['map_frame'], self.filter.map_entries())
         self.pub_map.publish(arr)
-        self.pub_landmarks.publish(landmark_marker_array(stamp, self.cfg['map_frame'], arr))
+        self.latest_map = arr
+        if self.pub_landmarks.get_num_connections() > 0:
+            self._landmarks()
+
+    def _landmarks(self):
+        """Publish ``~landmarks`` of the latest map (also when a display subscribes)."""
+        arr = self.latest_map
+        if arr is not None:
+            self.pub_landmarks.publish(landmark_marker_array(arr.header.stamp,
+                                                             self.cfg['map_frame'], arr))
 
     def _counters(self):
         with self.lock:
