@@ -8,7 +8,7 @@ import pytest
 from ar_markers_correction.core.calibration_model import CalibrationModel, poly23, THESIS_POLY_Z
 from ar_markers_correction.core.corrector import (CorrectedMarker, MarkerCorrector,
                                                   REJECTION_REASONS, rotate_deviation,
-                                                  transform_marker)
+                                                  transform_marker, transform_markers)
 from ar_markers_correction.core.transforms import quaternion_to_matrix
 
 
@@ -201,3 +201,23 @@ def test_transform_marker():
     np.testing.assert_allclose(out.deviation, [0.02, 0.003, 0.01], atol=1e-15)
     np.testing.assert_allclose(cov, np.diag(out.deviation ** 2), atol=1e-18)
     np.testing.assert_allclose(m.covariance, np.diag(m.deviation ** 2))
+
+
+def test_transform_markers_of_a_frame_equal_transform_marker_of_each():
+    rng = np.random.default_rng(11)
+    q = rng.normal(size=4)
+    R = quaternion_to_matrix(q / np.linalg.norm(q))
+    t = rng.normal(size=3)
+    markers = [CorrectedMarker(i, rng.normal(size=3), rng.uniform(0.001, 0.05, 3))
+               for i in range(7)]
+    out = transform_markers(markers, R, t)
+    assert [m.id for m in out] == list(range(7))
+    for m, got in zip(markers, out):
+        want, _ = transform_marker(m, R, t)
+        np.testing.assert_allclose(got.position, want.position, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(got.deviation, want.deviation, rtol=1e-12)
+    assert transform_markers([], R, t) == []
+    with pytest.raises(ValueError):
+        transform_markers(markers, 2.0 * R, t)
+    with pytest.raises(ValueError):
+        transform_markers([CorrectedMarker(1, np.zeros(3), np.array([0.1, -0.1, 0.1]))], R, t)

@@ -158,8 +158,8 @@ def test_every_node_reports_its_latency_on_diagnostics(system):
         for stage in stages:
             count, total = int(values[stage + ' count']), int(values[stage + ' total'])
             assert 1 <= count <= WINDOW and total >= count, (status, stage, values)
-            p50, p99, mx = (float(values['%s %s (ms)' % (stage, k)]) for k in ('p50', 'p99',
-                                                                                 'max'))
+            p50, p99, mx = (float(values['%s %s (ms)' % (stage, k)])
+                            for k in ('p50', 'p99', 'max'))
             assert 0.0 <= p50 <= p99 <= mx < 1e4, (status, stage, p50, p99, mx)
     odom = snap['odomNoise: latency'][2]
     assert int(odom['odom stamp to odomNoise count']) == WINDOW      # the last N only

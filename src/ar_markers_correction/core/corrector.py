@@ -161,6 +161,32 @@ def transform_marker(marker, R, t):
     return CorrectedMarker(marker.id, R @ np.asarray(marker.position, dtype=float) + t, std), cov
 
 
+def transform_markers(markers, R, t):
+    """Move the markers of one frame to another frame with one transform: for each,
+    :func:`transform_marker`'s marker (the same values to rounding), ``R`` checked once.
+
+    The standard deviations are ``sqrt((R∘R) σ²)``, the diagonal of ``R diag(σ²) Rᵀ``.
+    Returns a list of :class:`CorrectedMarker` in the input order.
+
+    Raises
+    ------
+    ValueError
+        If R is not a 3x3 rotation or a deviation not 3 finite values >= 0.
+    """
+    R = _check_rotation(R)
+    t = np.asarray(t, dtype=float).reshape(3)
+    markers = list(markers)
+    if not markers:
+        return []
+    P = np.array([m.position for m in markers], dtype=float).reshape(-1, 3)
+    S = np.array([m.deviation for m in markers], dtype=float).reshape(-1, 3)
+    if not np.all(np.isfinite(S)) or np.any(S < 0):
+        raise ValueError('transform_markers: deviations must be finite values >= 0')
+    moved = P.dot(R.T) + t
+    std = np.sqrt(np.square(S).dot(np.square(R).T))
+    return [CorrectedMarker(m.id, p, s) for m, p, s in zip(markers, moved, std)]
+
+
 class MarkerCorrector(object):
     """Gate, correct and attach standard deviations to ArUco detections.
 

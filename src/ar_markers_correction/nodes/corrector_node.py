@@ -63,7 +63,7 @@ from ar_markers_correction.msg import BetterPoints, PointArray
 
 from ar_markers_correction.core.calibration_model import CalibrationModel
 from ar_markers_correction.core.corrector import (MarkerCorrector, REJECTION_REASONS,
-                                                  transform_marker)
+                                                  transform_markers)
 from ar_markers_correction.nodes import params
 from ar_markers_correction.nodes.input_monitor import InputMonitor
 from ar_markers_correction.nodes.latency_monitor import LatencyMonitor
@@ -193,21 +193,26 @@ class CorrectorNode(object):
             self.drops.count('markers_cut', '%d markers beyond ~max_markers_per_frame cut from '
                              'a frame' % cut)
             self.drops.counts['markers_cut'] += cut - 1
+        accepted, keys = [], []
         for m in (msg.markers[k] for k in keep):
             p = m.pose.position
-            accepted = self.corrector.process([(m.id, p.x, p.y, p.z)])
-            if not accepted:
+            corrected = self.corrector.process([(m.id, p.x, p.y, p.z)])
+            if not corrected:
                 continue
-            source = self.source_frame(m)
-            key = (source, m.header.stamp)
+            key = (self.source_frame(m), m.header.stamp)
             if key not in transforms:
-                transforms[key] = self.lookup(source, m.header.stamp)
+                transforms[key] = self.lookup(*key)
             if transforms[key] is None:
                 lost_tf = True
                 continue
-            R, tvec = transforms[key]
-            moved, _ = transform_marker(accepted[0], R, tvec)
-            out.points.append(self._to_msg(moved, m.header.stamp))
+            accepted.append(corrected[0])
+            keys.append(key)
+        moved = list(accepted)
+        for key in set(keys):        # one transform per (frame, stamp), the input order kept
+            idx = [i for i, k in enumerate(keys) if k == key]
+            for i, mk in zip(idx, transform_markers([accepted[i] for i in idx], *transforms[key])):
+                moved[i] = mk
+        out.points = [self._to_msg(mk, key[1]) for mk, key in zip(moved, keys)]
         self._report_rejections()
         if lost_tf and not out.points:
             self.monitor.refuse('/ar_detector/ar_markers', 'no_transform')
