@@ -7,7 +7,8 @@ Asserted (behaviour, not timings): every node publishes ``<node>: latency`` with
 documents, measured on the wall clock; the count is the ``~latency_window`` given (the last N)
 once more messages passed, the total counts every output; 0 <= p50 <= p99 <= max, finite;
 the EKF's detection-to-pose total is at most its applied frames and its odometry-to-pose
-total at most the odometry it used.
+total at most the odometry it used. The EKF's ``~landmarks`` display, built only while
+subscribed, reaches a subscriber that comes after the run with every landmark of the map.
 
 Skipped when ROS (roscore, the built package) is not available.
 """
@@ -144,6 +145,18 @@ def collect(rospy, names, seconds):
         return dict(out)
 
 
+def landmarks_on_subscribe(rospy, timeout=10.0):
+    """The landmark ids of the first /turtlebotEKF/landmarks a new subscriber receives."""
+    from visualization_msgs.msg import Marker, MarkerArray
+    got = []
+    sub = rospy.Subscriber('/turtlebotEKF/landmarks', MarkerArray, got.append, queue_size=5)
+    t_end = time.time() + timeout
+    while not got and time.time() < t_end:
+        time.sleep(0.1)
+    sub.unregister()
+    return set(m.id for m in got[0].markers if m.action == Marker.ADD) if got else set()
+
+
 def test_every_node_reports_its_latency_on_diagnostics(system):
     import rospy
     rospy.init_node('latency_test', anonymous=True, disable_signals=True)
@@ -168,4 +181,7 @@ def test_every_node_reports_its_latency_on_diagnostics(system):
     counters = snap['turtlebotEKF: counters'][2]
     assert int(ekf['detection stamp to pose total']) <= int(counters['frames'])
     assert int(ekf['odometry stamp to pose total']) <= int(counters['odom']) <= n_odom
+    # ~landmarks is built only while subscribed: a subscriber that comes now gets the map's
+    marker_ids = landmarks_on_subscribe(rospy)
+    assert marker_ids == set(range(int(counters['landmarks']))) and marker_ids, marker_ids
     print('latency statuses:', dict((k, v[1]) for k, v in snap.items()), file=sys.stderr)
