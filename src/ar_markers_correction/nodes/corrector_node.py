@@ -43,7 +43,9 @@ Publishers
 /diagnostics (diagnostic_msgs/DiagnosticArray), 1 Hz
     Its counters: accepted, rejected by reason, dropped by reason;
     WARN while something is being dropped. The input (``input_monitor``): ERROR while every
-    frame is refused, WARN on refusals; its rate and stamp delay.
+    frame is refused, WARN on refusals; its rate and stamp delay. Latency
+    (``latency_monitor``): p50 / p99 / max of a frame's stamp to its /correctedPosition over
+    the last ``~latency_window`` (int, 500) frames.
 /correctedPosition (ar_markers_correction/PointArray)
     Accepted markers in ``~target_frame``: corrected position and per-axis standard
     deviation (the covariance diag(σ²) rotated by the mount rotation, see
@@ -61,14 +63,18 @@ from ar_markers_correction.msg import BetterPoints, PointArray
 
 from ar_markers_correction.core.calibration_model import CalibrationModel
 from ar_markers_correction.core.corrector import (MarkerCorrector, REJECTION_REASONS,
-                                                  transform_marker)
+                                                  transform_markers)
 from ar_markers_correction.nodes import params
 from ar_markers_correction.nodes.input_monitor import InputMonitor
+from ar_markers_correction.nodes.latency_monitor import LatencyMonitor
 from ar_markers_correction.nodes.ros_util import Diagnostics, DropCounter, get_params
 from ar_markers_correction.core.transforms import quaternion_to_matrix
 
 OPTIONS = params.CORRECTOR
 DEFAULTS = OPTIONS.defaults()
+
+#: The latency stage on /diagnostics: a MarkerArray's (image) stamp to its /correctedPosition.
+LATENCY_STAGE = 'detection stamp to correctedPosition'
 
 REASON_TEXT = {
     'unknown_id': 'marker id not in ~accepted_ids',
@@ -119,6 +125,8 @@ class CorrectorNode(object):
             self.drops)
         self.monitor = InputMonitor([('/ar_detector/ar_markers', self.cfg['markers_rate_min'])],
                                     self.cfg['max_clock_lead'], self.cfg['max_stamp_delay'])
+        self.latency = LatencyMonitor((LATENCY_STAGE,), self.cfg['latency_window'],
+                                      self.monitor.updater)
         self.sub = rospy.Subscriber('/ar_detector/ar_markers', MarkerArray, self.on_markers,
                                     queue_size=100)
         rospy.loginfo('ar_marker_corrector: ids %s, range <= %.2f m, %s -> %s, correction %s (%s)',
@@ -185,21 +193,26 @@ class CorrectorNode(object):
             self.drops.count('markers_cut', '%d markers beyond ~max_markers_per_frame cut from '
                              'a frame' % cut)
             self.drops.counts['markers_cut'] += cut - 1
+        accepted, keys = [], []
         for m in (msg.markers[k] for k in keep):
             p = m.pose.position
-            accepted = self.corrector.process([(m.id, p.x, p.y, p.z)])
-            if not accepted:
+            corrected = self.corrector.process([(m.id, p.x, p.y, p.z)])
+            if not corrected:
                 continue
-            source = self.source_frame(m)
-            key = (source, m.header.stamp)
+            key = (self.source_frame(m), m.header.stamp)
             if key not in transforms:
-                transforms[key] = self.lookup(source, m.header.stamp)
+                transforms[key] = self.lookup(*key)
             if transforms[key] is None:
                 lost_tf = True
                 continue
-            R, tvec = transforms[key]
-            moved, _ = transform_marker(accepted[0], R, tvec)
-            out.points.append(self._to_msg(moved, m.header.stamp))
+            accepted.append(corrected[0])
+            keys.append(key)
+        moved = list(accepted)
+        for key in set(keys):        # one transform per (frame, stamp), the input order kept
+            idx = [i for i, k in enumerate(keys) if k == key]
+            for i, mk in zip(idx, transform_markers([accepted[i] for i in idx], *transforms[key])):
+                moved[i] = mk
+        out.points = [self._to_msg(mk, key[1]) for mk, key in zip(moved, keys)]
         self._report_rejections()
         if lost_tf and not out.points:
             self.monitor.refuse('/ar_detector/ar_markers', 'no_transform')
@@ -209,6 +222,7 @@ class CorrectorNode(object):
             for bp in out.points:
                 bp.position.header.seq = bp.deviation.header.seq = self.published_points
         self.pub.publish(out)
+        self.latency.since(LATENCY_STAGE, msg.markers[0].header.stamp)
         self.published += 1
         self.monitor.use('/ar_detector/ar_markers')
 
