@@ -103,3 +103,20 @@ def test_command_line_options_override_the_config(tmp_path):
     assert cfg['noise'] is False and cfg['mount']['cam_x'] == 0.0
     assert cfg['ekf']['odom_delay'] == pytest.approx(0.22)
     assert cfg['accepted_ids'] == list(range(6, 21))
+
+
+def test_estimate_noise_writes_the_ekf_yaml_and_brings_the_increment_nees_to_3(
+        in_bag, tmp_path, capsys):
+    import yaml
+    from ar_markers_correction.tools import estimate_noise
+    out = str(tmp_path / 'noise.yaml')
+    assert estimate_noise.main([in_bag, '--config', CONFIG, '--out', out]) == 0
+    text = capsys.readouterr().out
+    means = dict((line.split()[2], float(line.split()[4].rstrip(',')))
+                 for line in text.splitlines() if line.startswith('increment NEES'))
+    assert abs(means['estimated'] - 3.0) < abs(means['config'] - 3.0)
+    assert 2.0 < means['estimated'] < 4.0
+    with open(out) as f:
+        ekf = yaml.safe_load(f)['ekf']
+    assert ekf['integrator_noise'] == 'velocity' and len(ekf['twist_sigma_linear']) == 3
+    assert ekf['twist_sigma_linear'][1] == 0.0 and min(ekf['twist_sigma_constant']) > 0.0
