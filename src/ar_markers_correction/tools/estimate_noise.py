@@ -1,7 +1,7 @@
 """``estimate_noise``: the odometry noise of a recorded run with a ground truth, as EKF YAML.
 
-    estimate_noise RUN.bag [--config config/mrclam.yaml] [--window 1.0] [--out noise.yaml]
-                   [--ekf-nees]
+    estimate_noise RUN.bag [RUN2.bag ...] [--config config/mrclam.yaml] [--window 1.0]
+                   [--out noise.yaml] [--ekf-nees]
 
 RUN.bag has our topics (``/odom``; markers on ``/ar_detector/ar_markers``) and the truth on
 ``/ground_truth/odom`` (nav_msgs/Odometry: motion capture, or poses surveyed against a marker
@@ -11,9 +11,9 @@ odometry's as the EKF integrates it (the config's ``ekf`` options: hold, delay, 
 the residuals, and the maximum-likelihood ``twist_sigma_linear`` / ``twist_sigma_constant`` of
 the ``integrator_noise: velocity`` model (:mod:`calibration.noise_fit`). Printed: the
 estimate beside the config's values, the increment NEES (3 dof, ideal 3; per axis, ideal 1)
-with each, and with ``--ekf-nees`` the EKF's pose NEES over the run (the whole pipeline,
-the config's sensor model) with each. ``--out`` writes the ``ekf`` overrides to paste into
-the config (or pass as ``ekf_params``).
+with each, and with ``--ekf-nees`` the EKF's pose NEES over each run (the whole pipeline,
+the config's sensor model) with each. Several bags (runs of one robot) are pooled.
+``--out`` writes the ``ekf`` overrides to paste into the config (or pass as ``ekf_params``).
 
 The sighting noise (the camera's σ along / across the line of sight) comes from the same
 kind of data by ``scripts/fit_calibration`` (a surveyed marker) or, for MRCLAM,
@@ -36,7 +36,7 @@ KEYS = ('integrator_noise', 'twist_sigma_linear', 'twist_sigma_constant',
 def build_parser():
     ap = argparse.ArgumentParser(prog='estimate_noise', description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument('bag')
+    ap.add_argument('bags', nargs='+', metavar='bag')
     ap.add_argument('--config', default=None, help='runner config with an ekf section '
                     '(config/mrclam.yaml); default: the EKF defaults')
     ap.add_argument('--window', type=float, default=1.0, help='s per window (default 1.0)')
@@ -48,20 +48,18 @@ def build_parser():
     return ap
 
 
-def _load(args):
+def _load(path):
     from ar_markers_correction.tools import mrclam_bag
-    cfg = mrclam.load_config(args.config) if args.config else None
-    ekf = dict(cfg['ekf']) if cfg else {}
-    ekf['integrator_noise'] = 'velocity'
-    evs, truth = mrclam_bag.bag_events(args.bag)
+    evs, truth = mrclam_bag.bag_events(path)
     odom = [(e[1], e[2][0], e[2][1]) for e in evs if e[0] == 'odom']
     if len(truth['t']) < 2 or len(odom) < 2:
-        raise ValueError('%s: needs /odom and /ground_truth/odom messages' % args.bag)
-    return cfg, ekf, evs, truth, np.array(odom)
+        raise ValueError('%s: needs /odom and /ground_truth/odom messages' % path)
+    return evs, truth, np.array(odom)
 
 
 def residuals(params, odom, truth, window, max_gap):
-    """``(keys of the good windows' starts and ends, residuals, sums, pieces)``."""
+    """``(window boundaries, mask of the good windows, residuals (K-1, 3), window sums,
+    pieces)`` of one run."""
     pieces = noise_fit.odometry_pieces(odom[:, 0], odom[:, 1], odom[:, 2], params)
     lo, hi = max(pieces[0][0], truth['t'][0]), min(pieces[1][-1], truth['t'][-1])
     keys = noise_fit.key_times(lo, hi, window)
@@ -90,32 +88,42 @@ def _ekf_nees(cfg, ekf, evs, truth):
 
 
 def report(args):
-    cfg, ekf, evs, truth, odom = _load(args)
+    cfg = mrclam.load_config(args.config) if args.config else None
+    ekf = dict(cfg['ekf']) if cfg else {}
+    ekf['integrator_noise'] = 'velocity'
     before = merge_params(ekf)
-    keys, ok, r, S, pieces = residuals(before, odom, truth, args.window, args.max_gap)
+    runs = []
+    for path in args.bags:
+        evs, truth, odom = _load(path)
+        runs.append((path, evs, truth) + residuals(before, odom, truth, args.window,
+                                                   args.max_gap))
+    r = np.concatenate([run[5][run[4]] for run in runs])
+    S = np.concatenate([run[6][run[4]] for run in runs])
     tau = float(before['twist_noise_averaging'])
-    lin, const = noise_fit.fit_odometry_noise(r[ok], S[ok], tau)
+    lin, const = noise_fit.fit_odometry_noise(r, S, tau)
     after = dict(ekf, twist_sigma_linear=lin, twist_sigma_constant=const)
     lines = ['%s: %d windows of %.2f s (%d left out: truth gaps)'
-             % (args.bag, int(ok.sum()), args.window, int((~ok).sum())),
+             % (' '.join(args.bags), len(r), args.window,
+                sum(int((~run[4]).sum()) for run in runs)),
              '                      config            estimated']
     for name in ('twist_sigma_linear', 'twist_sigma_constant'):
         lines.append('%-21s %-17s %s' % (name, np.round(before[name], 4).tolist(),
                                          np.round(after[name], 4).tolist()))
     nees = {}
     for label, p in (('config', before), ('estimated', merge_params(after))):
-        _, cov, _ = mrclam_motion.preintegrate(pieces, keys, p)
-        n = noise_fit.increment_nees(r[ok], cov[ok])
+        cov = np.concatenate([mrclam_motion.preintegrate(run[7], run[3], p)[1][run[4]]
+                              for run in runs])
+        n = noise_fit.increment_nees(r, cov)
         nees[label] = (float(np.mean(n)), float(np.median(n)),
-                       noise_fit.axis_nees(r[ok], cov[ok]).tolist())
+                       noise_fit.axis_nees(r, cov).tolist())
     for label, (mean, med, axes) in nees.items():
         lines.append('increment NEES, %-9s mean %.2f, median %.2f (ideal 3, 2.37); per axis '
                      'x %.2f, y %.2f, yaw %.2f (ideal 1)' % ((label, mean, med) + tuple(axes)))
-    if args.ekf_nees:
+    for path, evs, truth in ([run[:3] for run in runs] if args.ekf_nees else []):
         for label, p in (('config', ekf), ('estimated', after)):
             med, mean = _ekf_nees(cfg, p, evs, truth)
-            lines.append('EKF pose NEES, %-9s median %.2f, mean %.2f (ideal 2.37, 3)'
-                         % (label, med, mean))
+            lines.append('EKF pose NEES, %-9s median %.2f, mean %.2f (ideal 2.37, 3): %s'
+                         % (label, med, mean, path))
     return '\n'.join(lines), dict((k, after[k]) for k in KEYS if k in after)
 
 

@@ -74,6 +74,15 @@ def _as_xyz(value):
     return a[:3].copy() if a.size >= 3 else np.append(a[:2], 0.0)
 
 
+def _topics(path, truth_topic, odom_topic):
+    """``(truth topic, odometry topic, warnings)`` of the bag (see :func:`load_run`)."""
+    topics = bag_io.bag_topics(path)
+    truth_topic, warnings = choose_truth_topic(topics, truth_topic)
+    if odom_topic is None:
+        odom_topic = DEFAULT_TOPICS['odom'] if DEFAULT_TOPICS['odom'] in topics else EKF_ODOM_INPUT
+    return truth_topic, odom_topic, warnings
+
+
 def load_run(path, truth_topic=None,
              estimate_topic=DEFAULT_TOPICS['estimate'], odom_topic=None,
              map_topic=DEFAULT_TOPICS['map'], world=None, truth_map_topic=None):
@@ -114,10 +123,7 @@ def load_run(path, truth_topic=None,
     maps = {'map': map_topic}
     if world is None:
         maps['truth_map'] = truth_map_topic or DEFAULT_TRUTH_MAP_TOPIC
-    topics = bag_io.bag_topics(path)
-    truth_topic, warnings = choose_truth_topic(topics, truth_topic)
-    if odom_topic is None:
-        odom_topic = DEFAULT_TOPICS['odom'] if DEFAULT_TOPICS['odom'] in topics else EKF_ODOM_INPUT
+    truth_topic, odom_topic, warnings = _topics(path, truth_topic, odom_topic)
     run = bag_io.read_run(path, {'truth': truth_topic, 'estimate': estimate_topic,
                                  'odom': odom_topic}, maps)
     run['warnings'] = warnings
