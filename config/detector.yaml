@@ -5,6 +5,12 @@ marker_size: 0.15                 # m, side of the black square (printed 900 px;
 frame_id: ''                      # '' = the image's frame (camera_color_optical_frame)
 corner_refinement: edges          # edges | none | subpix | contour | apriltag
 min_marker_distance_rate: 0.01    # OpenCV's minMarkerDistanceRate (its default 0.05 loses thin-margin tags)
+adaptive_thresh_windows: [13, 13, 10]  # px, OpenCV's adaptiveThreshWinSize min, max, step (one threshold; bench/detector)
+min_marker_perimeter_rate: 0.03   # OpenCV's minMarkerPerimeterRate (fraction of the image's larger side)
+detection_width: 0                # px, look for candidates in the image shrunk to this width (0 = full size)
+roi_tracking: false               # search only around the last image's markers between full-image searches
+roi_margin: 1.0                   # ROI window beyond a marker, in marker sizes
+full_frame_every: 10              # with roi_tracking: a full-image search at least every N images
 lazy: true                        # process images only while /ar_detector/* has subscribers
 poll_period: 1.0                  # s, wall clock, between two subscriber-count checks
 error_period: 5.0                 # s between two error messages of one kind

@@ -16,6 +16,21 @@ ROS Parameters (defaults in ``config/detector.yaml``)
     ``none`` / ``subpix`` / ``contour`` / ``apriltag``.
 ~min_marker_distance_rate : float, 0.01
     OpenCV's ``minMarkerDistanceRate`` (see aruco_api.detector_parameters).
+~adaptive_thresh_windows : int[3], [13, 13, 10]
+    OpenCV's ``adaptiveThreshWinSizeMin``, ``Max``, ``Step`` (px): one threshold window by
+    default (bench/detector, docs/decisions.md).
+~min_marker_perimeter_rate : float, 0.03
+    OpenCV's ``minMarkerPerimeterRate``.
+~detection_width : int, 0
+    Candidates are looked for in the image shrunk to at most this width (px), then refined
+    in the full image; 0 = the full image.
+~roi_tracking : bool, False
+    Between full-image searches look only in windows around the last image's markers.
+~roi_margin : float, 1.0
+    Window size beyond a marker's bounding box, in units of its larger side.
+~full_frame_every : int, 10
+    With ``~roi_tracking``: the whole image at least every this many images, and at once
+    whenever a tracked marker is not found in its window.
 ~lazy : bool, True
     Subscribe to the image only while someone subscribes to ``~ar_markers`` or
     ``~debug_image`` (checked on every (un)subscription and every ``~poll_period`` s).
@@ -111,7 +126,12 @@ class ArucoDetectorNode(object):
         self.detector = ArucoMarkerDetector(
             self.cfg['dictionary'], float(self.cfg['marker_size']),
             corner_refinement=self.cfg['corner_refinement'],
-            min_marker_distance_rate=float(self.cfg['min_marker_distance_rate']))
+            min_marker_distance_rate=float(self.cfg['min_marker_distance_rate']),
+            adaptive_thresh_windows=[int(v) for v in self.cfg['adaptive_thresh_windows']],
+            min_marker_perimeter_rate=float(self.cfg['min_marker_perimeter_rate']),
+            detection_width=int(self.cfg['detection_width']),
+            roi_tracking=bool(self.cfg['roi_tracking']), roi_margin=float(self.cfg['roi_margin']),
+            full_frame_every=int(self.cfg['full_frame_every']))
         self.errors = ErrorCounter(self.name, self.cfg['error_period'])
         self.lock = threading.Lock()
         self.info = None                  # (width, height, K, D) of the last good camera_info
@@ -218,8 +238,10 @@ class ArucoDetectorNode(object):
 
     def spin(self):
         rospy.spin()
-        rospy.loginfo('%s: processed %d images, published %d detections; dropped: %s',
-                      self.name, self.processed, self.detections, self.errors.summary())
+        rospy.loginfo('%s: processed %d images (%d searched whole, %d in ROI windows), '
+                      'published %d detections; dropped: %s', self.name, self.processed,
+                      self.detector.full_searches, self.detector.window_searches,
+                      self.detections, self.errors.summary())
 
 
 def main():

@@ -7,9 +7,12 @@ against ``config/*.yaml`` — both without importing a node. The EKF's filter op
 """
 from ar_markers_correction.core.corrector import DEFAULT_ACCEPTED_IDS, DEFAULT_PLAUSIBLE_RANGE
 from ar_markers_correction.core.options import OptionTable, option
-from ar_markers_correction.vision.aruco_api import (CORNER_REFINEMENTS, DEFAULT_DICTIONARY,
+from ar_markers_correction.vision.aruco_api import (CORNER_REFINEMENTS,
+                                                    DEFAULT_ADAPTIVE_THRESH_WINDOWS,
+                                                    DEFAULT_DICTIONARY,
                                                     DEFAULT_MARKER_SIZE,
-                                                    DEFAULT_MIN_MARKER_DISTANCE_RATE)
+                                                    DEFAULT_MIN_MARKER_DISTANCE_RATE,
+                                                    DEFAULT_MIN_MARKER_PERIMETER_RATE)
 
 EKF_NODE = OptionTable('turtlebotEKF node', [
     option('map_frame', 'map', 'frame of the estimate (REP 105 map)', group='frames'),
@@ -109,6 +112,19 @@ DETECTOR = OptionTable('detector', [
     option('min_marker_distance_rate', DEFAULT_MIN_MARKER_DISTANCE_RATE,
            "OpenCV's minMarkerDistanceRate (its default 0.05 loses thin-margin tags)",
            group='detector'),
+    option('adaptive_thresh_windows', list(DEFAULT_ADAPTIVE_THRESH_WINDOWS),
+           "px, OpenCV's adaptiveThreshWinSize min, max, step (its 3, 23, 10 thresholds 3 times)",
+           shape=3, group='detector'),
+    option('min_marker_perimeter_rate', DEFAULT_MIN_MARKER_PERIMETER_RATE,
+           "OpenCV's minMarkerPerimeterRate (fraction of the image's larger side)",
+           group='detector'),
+    option('detection_width', 0, 'px, look for candidates in the image shrunk to this width '
+           '(0 = full size); refined at full size', group='detector'),
+    option('roi_tracking', False, "search only around the last image's markers between "
+           'full-image searches', group='detector'),
+    option('roi_margin', 1.0, 'ROI window beyond a marker, in marker sizes', group='detector'),
+    option('full_frame_every', 10, 'with roi_tracking: a full-image search at least every N '
+           'images (and whenever a marker is lost)', group='detector'),
     option('lazy', True, 'process images only while /ar_detector/* has subscribers',
            group='detector'),
     option('poll_period', 1.0, 's, wall clock, between two subscriber-count checks',

@@ -27,7 +27,9 @@ import numpy as np
 __all__ = [
     'DEFAULT_DICTIONARY', 'DEFAULT_MARKER_SIZE', 'CORNER_REFINEMENTS', 'ArucoApiError',
     'aruco_module', 'has_detector_class', 'get_dictionary', 'dictionary_name',
-    'DEFAULT_MIN_MARKER_DISTANCE_RATE', 'detector_parameters', 'generate_marker_image',
+    'DEFAULT_MIN_MARKER_DISTANCE_RATE', 'DEFAULT_ADAPTIVE_THRESH_WINDOWS',
+    'OPENCV_ADAPTIVE_THRESH_WINDOWS',
+    'DEFAULT_MIN_MARKER_PERIMETER_RATE', 'detector_parameters', 'generate_marker_image',
 ]
 
 #: The thesis' dictionary (OpenCV's id 16, what its tag generator uses; SPEC "Detector input").
@@ -115,8 +117,20 @@ def dictionary_name(ident):
 DEFAULT_MIN_MARKER_DISTANCE_RATE = 0.01
 
 
+#: OpenCV's own ``adaptiveThreshWinSizeMin, Max, Step``: three thresholdings (3, 13, 23 px).
+OPENCV_ADAPTIVE_THRESH_WINDOWS = (3, 23, 10)
+#: Default of ``adaptive_thresh_windows``: one thresholding, 13 px. With the ``'edges'``
+#: refinement a candidate only has to be near the marker's edge; the same recall and accuracy
+#: as OpenCV's three at about half the cost (bench/detector, docs/decisions.md).
+DEFAULT_ADAPTIVE_THRESH_WINDOWS = (13, 13, 10)
+#: Default of ``min_marker_perimeter_rate`` (OpenCV's ``minMarkerPerimeterRate``).
+DEFAULT_MIN_MARKER_PERIMETER_RATE = 0.03
+
+
 def detector_parameters(corner_refinement='edges',
-                        min_marker_distance_rate=DEFAULT_MIN_MARKER_DISTANCE_RATE):
+                        min_marker_distance_rate=DEFAULT_MIN_MARKER_DISTANCE_RATE,
+                        adaptive_thresh_windows=DEFAULT_ADAPTIVE_THRESH_WINDOWS,
+                        min_marker_perimeter_rate=DEFAULT_MIN_MARKER_PERIMETER_RATE):
     """``cv2.aruco`` detector parameters on either API, with the corner refinement asked for.
 
     Parameters
@@ -133,6 +147,13 @@ def detector_parameters(corner_refinement='edges',
         4.2 – 4.6 detector keeps that one, which does not decode: the marker is lost. 0.01
         keeps both; :class:`vision.aruco_detection.ArucoMarkerDetector` resolves the
         duplicates.
+    adaptive_thresh_windows : sequence of 3 int
+        ``(min, max, step)``: OpenCV's ``adaptiveThreshWinSizeMin``, ``...Max``, ``...Step``,
+        px. The image is thresholded once per window ``min, min + step, ... <= max`` (each
+        odd, >= 3): the cost of the detection grows with their number.
+    min_marker_perimeter_rate : float
+        OpenCV's ``minMarkerPerimeterRate``: candidates whose perimeter is below this
+        fraction of the image's larger side are ignored (> 0, < 4).
     """
     aruco = aruco_module()
     if corner_refinement not in CORNER_REFINEMENTS:
@@ -149,6 +170,17 @@ def detector_parameters(corner_refinement='edges',
     if not 0.0 <= rate < 1.0:
         raise ValueError('min_marker_distance_rate %r: expected a value in [0, 1)' % (rate,))
     params.minMarkerDistanceRate = rate
+    lo, hi, step = (int(v) for v in adaptive_thresh_windows)
+    if not (3 <= lo <= hi and step >= 1):
+        raise ValueError('adaptive_thresh_windows %r: expected (min, max, step) with '
+                         '3 <= min <= max and step >= 1' % (tuple(adaptive_thresh_windows),))
+    params.adaptiveThreshWinSizeMin = lo
+    params.adaptiveThreshWinSizeMax = hi
+    params.adaptiveThreshWinSizeStep = step
+    perim = float(min_marker_perimeter_rate)
+    if not 0.0 < perim < 4.0:
+        raise ValueError('min_marker_perimeter_rate %r: expected a value in (0, 4)' % (perim,))
+    params.minMarkerPerimeterRate = perim
     return params
 
 

@@ -22,8 +22,10 @@ import math
 import cv2
 import numpy as np
 
-from ar_markers_correction.vision.aruco_api import (DEFAULT_DICTIONARY, DEFAULT_MARKER_SIZE,
+from ar_markers_correction.vision.aruco_api import (DEFAULT_ADAPTIVE_THRESH_WINDOWS,
+                                                    DEFAULT_DICTIONARY, DEFAULT_MARKER_SIZE,
                                                     DEFAULT_MIN_MARKER_DISTANCE_RATE,
+                                                    DEFAULT_MIN_MARKER_PERIMETER_RATE,
                                                     aruco_module, detector_parameters,
                                                     get_dictionary, has_detector_class)
 from ar_markers_correction.vision.codebook import CodeBook, read_bits
@@ -36,6 +38,48 @@ __all__ = ['DetectionResult', 'ArucoMarkerDetector']
 def _point_in_quad(p, quad):
     return cv2.pointPolygonTest(np.asarray(quad, dtype=np.float32).reshape(-1, 1, 2),
                                 (float(p[0]), float(p[1])), False) >= 0
+
+
+def _to_gray(image):
+    """The uint8 grey image of ``image`` (grey (H, W) or BGR (H, W, 3)); ValueError else."""
+    img = np.asarray(image)
+    if img.dtype != np.uint8:
+        raise ValueError('image: expected uint8 pixels, got %s' % img.dtype)
+    if img.ndim == 3 and img.shape[2] == 3:
+        return cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+    if img.ndim == 2:
+        return img
+    raise ValueError('image: expected (H, W) grey or (H, W, 3) BGR, got shape %r' % (img.shape,))
+
+
+def _search_windows(quads, margin, width, height, min_size=16.0):
+    """Boxes ``(x0, y0, x1, y1)`` (px, ints, clipped to the image) around ``quads``.
+
+    Each quad's bounding box grows by ``margin`` times its larger side on every side (at
+    least ``min_size`` px); overlapping boxes are merged into their union.
+    """
+    boxes = []
+    for q in quads:
+        lo, hi = q.min(axis=0), q.max(axis=0)
+        grow = max(margin * float(np.max(hi - lo)), min_size)
+        boxes.append([max(0, int(math.floor(lo[0] - grow))), max(0, int(math.floor(lo[1] - grow))),
+                      min(width, int(math.ceil(hi[0] + grow)) + 1),
+                      min(height, int(math.ceil(hi[1] + grow)) + 1)])
+    merged = True
+    while merged:
+        merged = False
+        for i in range(len(boxes)):
+            for k in range(i + 1, len(boxes)):
+                a, b = boxes[i], boxes[k]
+                if a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]:
+                    boxes[i] = [min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]),
+                                max(a[3], b[3])]
+                    del boxes[k]
+                    merged = True
+                    break
+            if merged:
+                break
+    return [tuple(b) for b in boxes]
 
 
 class DetectionResult(object):
@@ -95,32 +139,74 @@ class ArucoMarkerDetector(object):
         returns a wrong square (4.7+).
         Otherwise one of OpenCV's methods (``'none'``, ``'subpix'``, ``'contour'``,
         ``'apriltag'``), used as it is (duplicates included).
-    min_marker_distance_rate : float
-        See :func:`vision.aruco_api.detector_parameters`.
+    min_marker_distance_rate, adaptive_thresh_windows, min_marker_perimeter_rate
+        OpenCV's detector parameters, see :func:`vision.aruco_api.detector_parameters`.
+    detection_width : int
+        OpenCV looks for candidates in the image shrunk (``cv2.INTER_AREA``) to at most this
+        width, px; ``'edges'`` then refines and decodes them in the full image. 0: in the
+        full image.
+    roi_tracking : bool
+        Look for the markers of the last image only in windows around them (see
+        :meth:`find_markers`); False: always the whole image.
+    roi_margin : float
+        Growth of each window beyond its marker's bounding box, on every side, in units of
+        the box's larger side.
+    full_frame_every : int
+        With ``roi_tracking``: the whole image at least every this many images.
     """
 
     def __init__(self, dictionary=DEFAULT_DICTIONARY, marker_size=DEFAULT_MARKER_SIZE, K=None,
                  D=None, corner_refinement='edges',
-                 min_marker_distance_rate=DEFAULT_MIN_MARKER_DISTANCE_RATE):
+                 min_marker_distance_rate=DEFAULT_MIN_MARKER_DISTANCE_RATE,
+                 adaptive_thresh_windows=DEFAULT_ADAPTIVE_THRESH_WINDOWS,
+                 min_marker_perimeter_rate=DEFAULT_MIN_MARKER_PERIMETER_RATE,
+                 detection_width=0, roi_tracking=False, roi_margin=1.0, full_frame_every=10):
         if not float(marker_size) > 0.0 or not math.isfinite(float(marker_size)):
             raise ValueError('marker_size %r m: expected a positive length' % (marker_size,))
+        if int(detection_width) < 0 or float(roi_margin) < 0.0 or int(full_frame_every) < 1:
+            raise ValueError('detection_width %r px must be >= 0, roi_margin %r >= 0 and '
+                             'full_frame_every %r >= 1'
+                             % (detection_width, roi_margin, full_frame_every))
         self.dictionary = get_dictionary(dictionary)
         self.marker_size = float(marker_size)
-        self.parameters = detector_parameters(corner_refinement, min_marker_distance_rate)
+        self.parameters = detector_parameters(corner_refinement, min_marker_distance_rate,
+                                              adaptive_thresh_windows, min_marker_perimeter_rate)
         self.corner_refinement = corner_refinement
+        self.detection_width = int(detection_width)
+        self.roi_tracking = bool(roi_tracking)
+        self.roi_margin = float(roi_margin)
+        self.full_frame_every = int(full_frame_every)
         self._codebook = None
         #: ``'edges'``: OpenCV's rejected squares examined per image (the largest first).
         self.max_rejected_candidates = 32
         #: ``'edges'``: smallest grey-level difference between black and white cells.
         self.min_contrast = 20.0
-        aruco = aruco_module()
-        if has_detector_class():
-            self._detector = aruco.ArucoDetector(self.dictionary, self.parameters)
-        else:
-            self._detector = None
+        self._detector = self._opencv_detector(self.parameters)
+        #: parameters (and 4.7+ detector) for a shrunk image: OpenCV's 3 px from the border
+        #: would be 3 / s px of the full image there, so it is 3 s (at least 1)
+        self._shrunk = None
+        if self.detection_width:
+            self._shrunk_parameters = detector_parameters(
+                corner_refinement, min_marker_distance_rate, adaptive_thresh_windows,
+                min_marker_perimeter_rate)
         self.K = self.D = None
         if K is not None:
             self.set_camera(K, D)
+        #: ``roi_tracking``: counts of images searched in windows / in full
+        self.window_searches = 0
+        self.full_searches = 0
+        self.reset_tracking()
+
+    def _opencv_detector(self, parameters):
+        """An ``ArucoDetector`` with ``parameters`` on OpenCV 4.7+, None before."""
+        if has_detector_class():
+            return aruco_module().ArucoDetector(self.dictionary, parameters)
+        return None
+
+    def reset_tracking(self):
+        """Forget the last markers: the next image is searched whole."""
+        self._tracks = None           # (ids (N,), corners (N, 4, 2), image shape) or None
+        self._since_full = 0
 
     def set_camera(self, K, D=None):
         """Set the intrinsics: ``K`` (3, 3) and distortion ``D`` (any length OpenCV takes)."""
@@ -135,34 +221,85 @@ class ArucoMarkerDetector(object):
     def find_markers(self, image):
         """Ids and corners only: ``(ids (N,), corners (N, 4, 2), n_rejected)``.
 
-        ``image``: uint8, grey (H, W) or BGR (H, W, 3).
+        ``image``: uint8, grey (H, W) or BGR (H, W, 3). With ``roi_tracking``, when the last
+        image (of the same size) had markers and fewer than ``full_frame_every`` images
+        were searched in windows since the last whole search, only windows around the last
+        markers (``roi_margin``) are searched; if one of those markers is not found in them,
+        the whole image is searched again at once. A marker entering the view away from
+        the windows is found at the next whole search.
         """
-        img = np.asarray(image)
-        if img.dtype != np.uint8:
-            raise ValueError('image: expected uint8 pixels, got %s' % img.dtype)
-        if img.ndim == 3 and img.shape[2] == 3:
-            gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
-        elif img.ndim == 2:
-            gray = img
-        else:
-            raise ValueError('image: expected (H, W) grey or (H, W, 3) BGR, got shape %r'
-                             % (img.shape,))
-        if self._detector is not None:
-            corners, ids, rejected = self._detector.detectMarkers(gray)
-        else:
-            corners, ids, rejected = aruco_module().detectMarkers(
-                gray, self.dictionary, parameters=self.parameters)
-        rejected = ([] if rejected is None
-                    else [np.asarray(c, dtype=float).reshape(4, 2) for c in rejected])
-        ids = np.zeros(0, dtype=int) if ids is None else np.asarray(ids, dtype=int).reshape(-1)
-        corners = np.array([np.asarray(c, dtype=float).reshape(4, 2) for c in corners]
-                           ).reshape(-1, 4, 2)
+        gray = _to_gray(image)
+        tr = self._tracks
+        if (self.roi_tracking and tr is not None and tr[2] == gray.shape
+                and self._since_full + 1 < self.full_frame_every):
+            found = self._find(gray, _search_windows(tr[1], self.roi_margin, gray.shape[1],
+                                                     gray.shape[0]))
+            if set(tr[0].tolist()) <= set(found[0].tolist()):
+                self._since_full += 1
+                self.window_searches += 1
+                self._tracks = (found[0], found[1], gray.shape) if len(found[0]) else None
+                return found
+        found = self._find(gray, None)
+        self.full_searches += 1
+        self._since_full = 0
+        self._tracks = (found[0], found[1], gray.shape) if len(found[0]) else None
+        return found
+
+    def _find(self, gray, windows):
+        """Markers of ``gray`` found in ``windows`` (boxes ``(x0, y0, x1, y1)``; None: the
+        whole image): ``(ids ascending, corners, n_rejected)``."""
+        h, w = gray.shape[:2]
+        s = 1.0
+        if self.detection_width and w > self.detection_width:
+            s = self.detection_width / float(w)
+        ids, corners, rejected = [], [], []
+        for x0, y0, x1, y1 in (windows if windows is not None else [(0, 0, w, h)]):
+            i, c, r = self._opencv_candidates(gray[y0:y1, x0:x1], s)
+            off = np.array([x0, y0], dtype=float)
+            ids.append(i)
+            corners.append(c + off)
+            rejected.extend(q + off for q in r)
+        ids = np.concatenate(ids) if ids else np.zeros(0, dtype=int)
+        corners = np.concatenate(corners) if corners else np.zeros((0, 4, 2))
         if self.corner_refinement == 'edges':
             ids, corners, n_rej = self._refine_and_merge(gray, ids, corners, rejected)
         else:
             n_rej = len(rejected)
         order = np.argsort(ids, kind='mergesort')
         return ids[order], corners[order], n_rej
+
+    def _opencv_candidates(self, gray, s):
+        """OpenCV's markers and rejected squares in ``gray`` shrunk by ``s`` (<= 1), in the
+        pixels of ``gray``: ``(ids (N,), corners (N, 4, 2), [rejected (4, 2)])``."""
+        h, w = gray.shape[:2]
+        img, sx, sy = gray, 1.0, 1.0
+        params, detector = self.parameters, self._detector
+        if s < 1.0:
+            dw, dh = max(1, int(round(w * s))), max(1, int(round(h * s)))
+            img = cv2.resize(gray, (dw, dh), interpolation=cv2.INTER_AREA)
+            sx, sy = dw / float(w), dh / float(h)
+            params = self._shrunk_parameters
+            border = max(1, int(round(self.parameters.minDistanceToBorder * s)))
+            if self._shrunk is None or self._shrunk[0] != border:
+                params.minDistanceToBorder = border
+                self._shrunk = (border, self._opencv_detector(params))
+            detector = self._shrunk[1]
+        if min(img.shape[:2]) < 8:
+            return np.zeros(0, dtype=int), np.zeros((0, 4, 2)), []
+        if detector is not None:
+            corners, ids, rejected = detector.detectMarkers(img)
+        else:
+            corners, ids, rejected = aruco_module().detectMarkers(
+                img, self.dictionary, parameters=params)
+        scale = np.array([sx, sy])
+
+        def back(c):                    # pixel centres: p = (p' + 0.5) / s - 0.5
+            q = np.asarray(c, dtype=float).reshape(4, 2)
+            return q if s >= 1.0 else (q + 0.5) / scale - 0.5
+        rejected = [] if rejected is None else [back(c) for c in rejected]
+        ids = np.zeros(0, dtype=int) if ids is None else np.asarray(ids, dtype=int).reshape(-1)
+        corners = np.array([back(c) for c in corners]).reshape(-1, 4, 2)
+        return ids, corners, rejected
 
     def _refine_and_merge(self, gray, ids, corners, rejected):
         """``'edges'``: refine and decode every candidate, one detection per marker.
@@ -175,6 +312,8 @@ class ArucoMarkerDetector(object):
         duplicate of the same marker, or a square inside a marker). Returns
         ``(ids, corners, n_rejected)``.
         """
+        if not len(ids) and not rejected:
+            return np.zeros(0, dtype=int), np.zeros((0, 4, 2)), 0
         g = gray.astype(np.float32)
         if self._codebook is None:
             self._codebook = CodeBook(self.dictionary)

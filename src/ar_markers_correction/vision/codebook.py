@@ -41,8 +41,17 @@ def read_bits(gray, quad, cells, px_per_cell=8):
     q = px_per_cell // 4
     inner = slice(q, px_per_cell - q)
     means = sq.reshape(cells, px_per_cell, cells, px_per_cell)[:, inner, :, inner].mean(axis=(1, 3))
-    lo, hi = np.percentile(means, 10), np.percentile(means, 90)
+    s = np.sort(means, axis=None)
+    lo, hi = _percentile_of_sorted(s, 10.0), _percentile_of_sorted(s, 90.0)
     return means > 0.5 * (lo + hi), float(hi - lo)
+
+
+def _percentile_of_sorted(s, q):
+    """``np.percentile(s, q)`` (linear interpolation) of the ascending 1-d array ``s``."""
+    pos = 0.01 * q * (len(s) - 1)
+    i = min(int(pos), len(s) - 2)
+    t = pos - i
+    return float(s[i] + (s[i + 1] - s[i]) * t)
 
 
 class CodeBook(object):
@@ -63,6 +72,10 @@ class CodeBook(object):
         self.codes = np.array([generate_marker_image(d, i, self.cells)[1:-1, 1:-1] > 127
                                for i in range(n)]).reshape(n, -1)
         self.max_errors = int(d.maxCorrectionBits if max_errors is None else max_errors)
+        #: inner bits packed to bytes -> ids with exactly that code (the exact-match lookup)
+        self._exact = {}
+        for i in range(n):
+            self._exact.setdefault(np.packbits(self.codes[i]).tobytes(), []).append(i)
 
     @staticmethod
     def identify_border(bits, max_errors=2):
@@ -87,8 +100,13 @@ class CodeBook(object):
         inner = bits[1:-1, 1:-1]
         best = None
         for k in range(4):
-            errs = np.sum(self.codes != np.rot90(inner, k).ravel()[None, :], axis=1)
-            cand = np.nonzero(errs <= self.max_errors)[0]
+            rotated = np.rot90(inner, k).ravel()
+            if self.max_errors == 0:             # exact matches only: a lookup
+                cand = self._exact.get(np.packbits(rotated).tobytes(), ())
+                errs = np.zeros(len(self.codes), dtype=int)
+            else:
+                errs = np.sum(self.codes != rotated[None, :], axis=1)
+                cand = np.nonzero(errs <= self.max_errors)[0]
             for i in cand:
                 preferred = prefer is not None and int(i) == int(prefer)
                 key = (int(errs[i]), 0 if preferred else 1, int(i), k)
