@@ -94,11 +94,14 @@ def planar_covariance_6x6(cov3, fixed_variance=1e-9):
     layout of geometry_msgs' PoseWithCovariance / TwistWithCovariance) from a (3, 3)
     covariance of ``(x, y, yaw)``: indices 0, 1, 5; ``z``, roll and pitch, fixed by the planar
     model, get ``fixed_variance`` (0 for a covariance that has no such entries)."""
-    out = np.zeros((6, 6))
-    idx = [0, 1, 5]
-    out[np.ix_(idx, idx)] = np.asarray(cov3, dtype=float)
-    out[2, 2] = out[3, 3] = out[4, 4] = fixed_variance
-    return [float(v) for v in out.reshape(-1)]
+    c = np.asarray(cov3, dtype=float).reshape(3, 3).tolist()
+    f = float(fixed_variance)
+    return [c[0][0], c[0][1], 0.0, 0.0, 0.0, c[0][2],
+            c[1][0], c[1][1], 0.0, 0.0, 0.0, c[1][2],
+            0.0, 0.0, f, 0.0, 0.0, 0.0,
+            0.0, 0.0, 0.0, f, 0.0, 0.0,
+            0.0, 0.0, 0.0, 0.0, f, 0.0,
+            c[2][0], c[2][1], 0.0, 0.0, 0.0, c[2][2]]
 
 
 def ellipse_points(mean, cov, probability=0.95, n=36):

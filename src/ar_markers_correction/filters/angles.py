@@ -5,9 +5,12 @@ onto ``(-pi, pi]``.  This module maps onto the half-open interval
 ``[-pi, pi)`` instead (so ``pi`` becomes ``-pi``); both represent the same
 angle, and a filter only needs *some* fixed representative.
 """
+import math
+
 import numpy as np
 
 TWO_PI = 2.0 * np.pi
+_PI = math.pi
 
 
 def wrap_angle(a):
@@ -30,6 +33,10 @@ def wrap_angle(a):
         A Python float for a scalar input, otherwise a new float array of the
         same shape as ``a``, every entry in ``[-pi, pi)``.
     """
+    if type(a) is float or type(a) is np.float64:
+        # a scalar: the same operations in Python floats (``%`` is ``np.mod``), ~10x faster
+        w = (a + _PI) % TWO_PI - _PI
+        return float(w - TWO_PI if w >= _PI else w)
     arr = np.asarray(a, dtype=float)
     wrapped = np.mod(arr + np.pi, TWO_PI) - np.pi
     wrapped = np.where(wrapped >= np.pi, wrapped - TWO_PI, wrapped)

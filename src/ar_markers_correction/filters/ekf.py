@@ -42,6 +42,7 @@ Differences from the thesis' listing, all deliberate:
   :class:`~.gating.GateDecision`.
 """
 import collections
+import math
 
 import numpy as np
 
@@ -55,18 +56,119 @@ SINGULAR = 'singular'
 PREDICTION_NON_FINITE = 'prediction_non_finite'
 
 
+try:                                  # numpy < 2: the error state as one C object
+    from numpy.core.umath import geterrobj as _geterrobj, seterrobj as _seterrobj
+    _QUIET_MASK = ~((7 << 3) | (7 << 9))  # overflow and invalid: 'ignore' (0)
+except ImportError:                   # pragma: no cover - numpy 2
+    _geterrobj = _seterrobj = None
+
+
+class _QuietFloats(object):
+    """``np.errstate(over='ignore', invalid='ignore')`` at the cost of two C calls.
+
+    numpy < 2 keeps the (thread-local) error state in one object, ``umath.geterrobj()``;
+    this context clears the overflow and invalid bits of its mask and restores the object
+    on exit, the same as ``np.errstate`` without its ``np.seterr`` calls (on numpy 2 it
+    is ``np.errstate``). One instance per use: it must not be nested.
+    """
+
+    __slots__ = ('_old', '_errstate')
+
+    def __enter__(self):
+        if _geterrobj is None:
+            self._errstate = np.errstate(over='ignore', invalid='ignore')
+            self._errstate.__enter__()
+            return self
+        old = _geterrobj()
+        self._old = old
+        _seterrobj([old[0], old[1] & _QUIET_MASK, old[2]])
+        return self
+
+    def __exit__(self, *exc):
+        if _geterrobj is None:
+            return self._errstate.__exit__(*exc)
+        _seterrobj(self._old)
+        return False
+
+
 def _quiet():
     """Context silencing overflow/invalid warnings: such results are
     expected on refused steps, where they are detected and reported.  (A new
-    ``errstate`` per use: one instance must not be nested.)"""
-    return np.errstate(over='ignore', invalid='ignore')
+    context per use: one instance must not be nested.)"""
+    return _QuietFloats()
 
 
 def _all_finite(*arrays):
     """True when every entry of every array is finite."""
-    for a in arrays:
-        if not np.all(np.isfinite(a)):
-            return False
+    with _QuietFloats():
+        for a in arrays:
+            # a finite sum has finite terms (one reduction); else look at each entry (the
+            # sum of finite entries can overflow)
+            if not math.isfinite(np.add.reduce(a, axis=None)) and not np.isfinite(a).all():
+                return False
+    return True
+
+
+_IDENTITY = {}
+#: ``normalize_angle`` mask (its bytes) -> indices of its angles
+_ANGLE_INDEX = {}
+
+
+def _eye(n):
+    """The (n, n) identity, shared and read-only (copy it to change it)."""
+    eye = _IDENTITY.get(n)
+    if eye is None:
+        eye = np.eye(n)
+        eye.setflags(write=False)
+        _IDENTITY[n] = eye
+    return eye
+
+
+def _inv_small(Z):
+    """Inverse of a square matrix; closed form (adjugate / determinant) up to 3 x 3.
+
+    For the innovation covariances of the filters (2 x 2, 3 x 3), where LAPACK's call
+    overhead is many times the arithmetic. When the determinant is zero or not finite
+    (over- or underflow of an extreme scale) and for larger matrices: ``np.linalg.inv``
+    (``np.linalg.LinAlgError`` for a singular matrix).
+    """
+    m = Z.shape[0]
+    if m == 2:
+        (a, b), (c, d) = Z.tolist()
+        det = a * d - b * c
+        if det != 0.0 and math.isfinite(det):
+            return np.array([[d / det, -b / det], [-c / det, a / det]])
+    elif m == 3:
+        (a, b, c), (d, e, f), (g, h, i) = Z.tolist()
+        A, B, C = e * i - f * h, f * g - d * i, d * h - e * g
+        det = a * A + b * B + c * C
+        if det != 0.0 and math.isfinite(det):
+            return np.array([[A, c * h - b * i, b * f - c * e],
+                             [B, a * i - c * g, c * d - a * f],
+                             [C, b * g - a * h, a * e - b * d]]) / det
+    return np.linalg.inv(Z)
+
+
+def _positive_definite(Z):
+    """True when the symmetric ``Z`` is positive definite, as ``np.linalg.cholesky``
+    succeeding says; up to 3 x 3 finite positive leading minors say so at once (other
+    cases are left to ``cholesky``)."""
+    m = Z.shape[0]
+    if m <= 3:
+        v = Z.tolist()
+        minors = [v[0][0]]
+        if m >= 2:
+            minors.append(v[0][0] * v[1][1] - v[0][1] * v[1][0])
+        if m == 3:
+            minors.append(v[0][0] * (v[1][1] * v[2][2] - v[1][2] * v[2][1])
+                          - v[0][1] * (v[1][0] * v[2][2] - v[1][2] * v[2][0])
+                          + v[0][2] * (v[1][0] * v[2][1] - v[1][1] * v[2][0]))
+        if all(x > 0.0 and math.isfinite(x) for x in minors):
+            return True
+    try:
+        np.linalg.cholesky(Z)
+    except np.linalg.LinAlgError:
+        return False
     return True
 
 
@@ -179,8 +281,13 @@ class ExtendedKalmanFilter(object):
     # ------------------------------------------------------------------ helpers
     def _wrap_state(self, x):
         """Wrap, in place, the entries of ``x`` flagged in ``normalize_angle``."""
-        if self.normalize_angle.any():
-            x[self.normalize_angle] = wrap_angle(x[self.normalize_angle])
+        mask = np.asarray(self.normalize_angle, dtype=bool)
+        key = mask.tobytes()
+        index = _ANGLE_INDEX.get(key)
+        if index is None:
+            index = _ANGLE_INDEX[key] = np.flatnonzero(mask).tolist()
+        for i in index:                 # one Python float each: wrap_angle's fast path
+            x[i] = wrap_angle(float(x[i]))
         return x
 
     def _record(self, decision):
@@ -209,15 +316,13 @@ class ExtendedKalmanFilter(object):
         nan = float('nan')
         if not _all_finite(z, Z):
             return GateDecision(False, nan, thr, dof, NON_FINITE)
-        try:
-            np.linalg.cholesky(Z)
-        except np.linalg.LinAlgError:
+        if not _positive_definite(Z):
             return GateDecision(False, nan, thr, dof, SINGULAR)
         self.last_gate = None
         accepted = bool(self.compatibilityTest(z, Z))
         decision = self.last_gate
         if decision is None:  # an overriding compatibilityTest did not record
-            d2 = float(z.dot(np.linalg.solve(Z, z)))
+            d2 = float(z.dot(_inv_small(Z).dot(z)))
             decision = GateDecision(accepted, d2, thr, dof,
                                     ACCEPTED if accepted else GATED)
         elif decision.accepted != accepted:
@@ -339,9 +444,9 @@ class ExtendedKalmanFilter(object):
             decision = self._screen(z, Z)
             if not decision.accepted:
                 return self._record(decision)
-            K = PHt.dot(np.linalg.inv(Z))
+            K = PHt.dot(_inv_small(Z))
             x_new = self._wrap_state(self.x + K.dot(z))
-            I_KH = np.eye(self.x.shape[0]) - K.dot(H)
+            I_KH = _eye(self.x.shape[0]) - K.dot(H)
             P_new = _symmetrize(I_KH.dot(self.P).dot(I_KH.T) + K.dot(R).dot(K.T))
         if not _all_finite(x_new, P_new):
             return self._record(decision._replace(accepted=False,
@@ -378,7 +483,7 @@ class ExtendedKalmanFilter(object):
         thr = self._threshold(dof)
         try:
             with _quiet():
-                d2 = float(z.dot(np.linalg.solve(Z, z)))
+                d2 = float(z.dot(_inv_small(Z).dot(z)))
         except np.linalg.LinAlgError:  # Z singular to working precision: refuse, never raise
             self.last_gate = GateDecision(False, float('inf'), thr, dof, SINGULAR)
             return False

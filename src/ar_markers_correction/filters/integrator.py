@@ -74,10 +74,9 @@ class VelocityIntegrator(ExtendedKalmanFilter):
         """``A = df/dx`` (true Jacobian, see the module docstring), (3, 3)."""
         vx, vy, _ = self._input(u)
         c, s = np.cos(self.x[2]), np.sin(self.x[2])
-        A = np.eye(STATE_DIM)
-        A[0, 2] = -inc_t * (s * vx + c * vy)
-        A[1, 2] = inc_t * (c * vx - s * vy)
-        return A
+        return np.array([[1.0, 0.0, -inc_t * (s * vx + c * vy)],
+                         [0.0, 1.0, inc_t * (c * vx - s * vy)],
+                         [0.0, 0.0, 1.0]])
 
     def calculate_B(self, inc_t=0.0, u=None):
         """``B = df/du``, shape (3, 3)."""

@@ -82,7 +82,7 @@ import numpy as np
 
 from .angles import wrap_angle
 from .ekf import (ExtendedKalmanFilter, NON_FINITE, _all_finite, _as_square,
-                  _as_vector, _quiet, _symmetrize)
+                  _as_vector, _inv_small, _quiet, _symmetrize)
 
 ROBOT_DIM = 3
 LANDMARK_DIM = 2
@@ -516,7 +516,7 @@ class TurtlebotEkfSlam(ExtendedKalmanFilter):
         z = self.residual(y, self._h_at(x, j))
         decision = self._screen(z, Z)
         if decision.accepted:
-            Zinv = _symmetrize(np.linalg.inv(Z))
+            Zinv = _symmetrize(_inv_small(Z))
             K = a.dot(Zinv)
             b = a - 0.5 * K.dot(Z)
             x_new = self._wrap_state(x + K.dot(z))

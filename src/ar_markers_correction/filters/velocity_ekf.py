@@ -14,7 +14,7 @@ Observed directly (the ``/odomNoise`` twist):
 """
 import numpy as np
 
-from .ekf import ExtendedKalmanFilter
+from .ekf import ExtendedKalmanFilter, _eye
 
 STATE_DIM = 3
 
@@ -46,7 +46,7 @@ class TurtlebotVelocityEkf(ExtendedKalmanFilter):
 
     def calculate_A(self, inc_t=0.0, u=None):
         """``A = df/dx = I``, shape (3, 3)."""
-        return np.eye(STATE_DIM)
+        return _eye(STATE_DIM).copy()
 
     def calculate_B(self, inc_t=0.0, u=None):
         """``B = df/du``: the model has no input, shape (3, 0)."""
@@ -54,7 +54,7 @@ class TurtlebotVelocityEkf(ExtendedKalmanFilter):
 
     def calculate_W(self, inc_t=0.0, u=None):
         """``W = df/dn = t I``, shape (3, 3)."""
-        return inc_t * np.eye(STATE_DIM)
+        return inc_t * _eye(STATE_DIM)
 
     def calculate_h(self, s=None):
         """``h(x) = H x``, shape (3,)."""
@@ -62,4 +62,4 @@ class TurtlebotVelocityEkf(ExtendedKalmanFilter):
 
     def calculate_H(self, s=None):
         """``H = dh/dx = I``, shape (3, 3)."""
-        return np.eye(STATE_DIM)
+        return _eye(STATE_DIM).copy()
