@@ -93,14 +93,25 @@ class CorrectedMarker(_CorrectedMarker):
         return np.diag(np.square(self.deviation))
 
 
+#: the last matrix :func:`_check_rotation` accepted (its bytes): the mount, checked once
+_LAST_ROTATION = [None]
+_EYE3 = np.eye(3)
+#: ``np.allclose(R R^T, I, atol=1e-6)``: |R R^T - I| <= 1e-6 + 1e-5 |I|
+_ROTATION_TOL = 1e-6 + 1e-5 * _EYE3
+
+
 def _check_rotation(R):
     R = np.asarray(R, dtype=float)
     if R.shape != (3, 3):
         raise ValueError('rotation: expected a 3x3 matrix, got shape %s' % (R.shape,))
+    key = R.tobytes()
+    if key == _LAST_ROTATION[0]:
+        return R
     if not np.all(np.isfinite(R)):
         raise ValueError('rotation: contains NaN or inf')
-    if not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+    if not np.all(np.abs(R @ R.T - _EYE3) <= _ROTATION_TOL) or np.linalg.det(R) < 0:
         raise ValueError('rotation: not a rotation matrix (R R^T != I or det(R) < 0)')
+    _LAST_ROTATION[0] = key
     return R
 
 

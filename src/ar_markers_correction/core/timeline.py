@@ -18,6 +18,7 @@ than the oldest kept segment) too old.
 import copy
 
 from ar_markers_correction.core.history import NoHistory
+from ar_markers_correction.filters.integrator import VelocityIntegrator
 from ar_markers_correction.core.options import OptionTable, option
 from ar_markers_correction.core.outcomes import Status
 
@@ -29,6 +30,19 @@ OPTIONS = OptionTable('timing', [
     option('max_queued_frames', 30,
            'frames waiting for the odometry to reach their stamp (~2 s at 15 Hz)', group='timing'),
 ])
+
+
+def _clone(integ):
+    """An independent copy of an integrator: ``copy.deepcopy``; for the package's
+    :class:`VelocityIntegrator`, whose attributes are arrays, containers of immutable
+    decisions and scalars, a copy of each of them (the same result, ~10x faster)."""
+    if type(integ) is not VelocityIntegrator:
+        return copy.deepcopy(integ)
+    out = copy.copy(integ)
+    for name, value in vars(integ).items():
+        if hasattr(value, 'copy'):
+            setattr(out, name, value.copy())
+    return out
 
 
 class Timeline(object):
@@ -132,7 +146,7 @@ class Timeline(object):
         """The increment from the last SLAM step up to ``stamp`` (an integrator: x, P),
         exactly: the odometry newer than ``stamp`` is integrated again from ``stamp`` on
         into the new current increment, so nothing is counted twice or lost."""
-        upto = copy.deepcopy(self.committed)
+        upto = _clone(self.committed)
         rest = self.motion.new_integrator()
         kept = []
         for a, b, v, extra in self.segments:

@@ -10,6 +10,11 @@ frame, ``rvec`` Rodrigues; NaN without a camera matrix). It runs on both OpenCV 
 corners come from :func:`vision.edge_refinement.refine_quad` and ids from
 :class:`vision.codebook.CodeBook`, the same answer on every OpenCV version.
 
+Cost options (``bench/detector`` measures them): OpenCV's adaptive-threshold windows (one of
+13 px by default, see :data:`vision.aruco_api.DEFAULT_ADAPTIVE_THRESH_WINDOWS`), a search for
+candidates in a shrunk image (``detection_width``; refined at full size), and ROI tracking
+(``roi_tracking``: windows around the last image's markers between whole-image searches).
+
 Examples
 --------
 >>> det = ArucoMarkerDetector('DICT_ARUCO_ORIGINAL', 0.15, K)     # doctest: +SKIP
