@@ -48,6 +48,40 @@ def test_detector_parameters():
         api.detector_parameters('edges', 1.0)
 
 
+def _opencv_ids(img, lo, hi, step):
+    """OpenCV's own detection with the windows ``(lo, hi, step)`` as they are."""
+    create = getattr(cv2.aruco, 'DetectorParameters_create', None)
+    params = create() if create is not None else cv2.aruco.DetectorParameters()
+    params.adaptiveThreshWinSizeMin, params.adaptiveThreshWinSizeMax = lo, hi
+    params.adaptiveThreshWinSizeStep = step
+    d = api.get_dictionary(16)
+    if api.has_detector_class():
+        ids = cv2.aruco.ArucoDetector(d, params).detectMarkers(img)[1]
+    else:
+        ids = cv2.aruco.detectMarkers(img, d, parameters=params)[1]
+    return [] if ids is None else np.ravel(ids).tolist()
+
+
+def test_single_window_probe_and_threshold_windows():
+    """The probe's verdict holds on another image (marker 23, 84 px, light background), and
+    one window is handed to OpenCV as two exactly where one finds nothing."""
+    img = np.full((360, 640), 170, dtype=np.uint8)
+    img[100:224, 300:424] = api.generate_marker_image(16, 23, 84, border=20)
+    single = _opencv_ids(img, 13, 13, 10) == [23]
+    assert _opencv_ids(img, 13, 23, 10) == [23]          # two windows: found on every version
+    assert api.keeps_single_window_squares() == single
+    assert api.threshold_windows((13, 13, 10)) == ((13, 13, 10) if single else (13, 23, 10))
+    assert api.threshold_windows((7, 12, 10)) == ((7, 12, 10) if single else (7, 17, 10))
+    assert api.threshold_windows((3, 23, 10)) == (3, 23, 10)
+    assert api.threshold_windows((3, 23, 20)) == (3, 23, 20)
+    params = api.detector_parameters('edges', adaptive_thresh_windows=(13, 13, 10))
+    assert (params.adaptiveThreshWinSizeMin, params.adaptiveThreshWinSizeMax) == \
+        ((13, 13) if single else (13, 23))
+    for bad in ((2, 13, 10), (13, 11, 10), (13, 13, 0)):
+        with pytest.raises(ValueError):
+            api.threshold_windows(bad)
+
+
 @pytest.mark.parametrize('marker_id', [0, 23, 1023])
 def test_generated_marker_image(marker_id):
     img = api.generate_marker_image('DICT_ARUCO_ORIGINAL', marker_id, 900, 50)

@@ -18,7 +18,8 @@ ROS Parameters (defaults in ``config/detector.yaml``)
     OpenCV's ``minMarkerDistanceRate`` (see aruco_api.detector_parameters).
 ~adaptive_thresh_windows : int[3], [13, 13, 10]
     OpenCV's ``adaptiveThreshWinSizeMin``, ``Max``, ``Step`` (px): one threshold window by
-    default (bench/detector, docs/decisions.md).
+    default (bench/detector, docs/decisions.md); two (min, min + step) on an OpenCV that
+    finds nothing with one (4.2; aruco_api.threshold_windows).
 ~min_marker_perimeter_rate : float, 0.03
     OpenCV's ``minMarkerPerimeterRate``.
 ~detection_width : int, 0

@@ -113,7 +113,8 @@ DETECTOR = OptionTable('detector', [
            "OpenCV's minMarkerDistanceRate (its default 0.05 loses thin-margin tags)",
            group='detector'),
     option('adaptive_thresh_windows', list(DEFAULT_ADAPTIVE_THRESH_WINDOWS),
-           "px, OpenCV's adaptiveThreshWinSize min, max, step (its 3, 23, 10 thresholds 3 times)",
+           "px, OpenCV's adaptiveThreshWinSize min, max, step (its 3, 23, 10 thresholds 3 "
+           'times; one window runs as min, min + step on OpenCV 4.2)',
            shape=3, group='detector'),
     option('min_marker_perimeter_rate', DEFAULT_MIN_MARKER_PERIMETER_RATE,
            "OpenCV's minMarkerPerimeterRate (fraction of the image's larger side)",

@@ -28,7 +28,7 @@ __all__ = [
     'DEFAULT_DICTIONARY', 'DEFAULT_MARKER_SIZE', 'CORNER_REFINEMENTS', 'ArucoApiError',
     'aruco_module', 'has_detector_class', 'get_dictionary', 'dictionary_name',
     'DEFAULT_MIN_MARKER_DISTANCE_RATE', 'DEFAULT_ADAPTIVE_THRESH_WINDOWS',
-    'OPENCV_ADAPTIVE_THRESH_WINDOWS',
+    'OPENCV_ADAPTIVE_THRESH_WINDOWS', 'keeps_single_window_squares', 'threshold_windows',
     'DEFAULT_MIN_MARKER_PERIMETER_RATE', 'detector_parameters', 'generate_marker_image',
 ]
 
@@ -121,8 +121,56 @@ DEFAULT_MIN_MARKER_DISTANCE_RATE = 0.01
 OPENCV_ADAPTIVE_THRESH_WINDOWS = (3, 23, 10)
 #: Default of ``adaptive_thresh_windows``: one thresholding, 13 px. With the ``'edges'``
 #: refinement a candidate only has to be near the marker's edge; the same recall and accuracy
-#: as OpenCV's three at about half the cost (bench/detector, docs/decisions.md).
+#: as OpenCV's three at about half the cost (bench/detector, docs/decisions.md). On an OpenCV
+#: that drops squares found at one window only it is run as two windows, 13 and 23 px (see
+#: :func:`threshold_windows`).
 DEFAULT_ADAPTIVE_THRESH_WINDOWS = (13, 13, 10)
+
+_SINGLE_WINDOW = []
+
+
+def keeps_single_window_squares():
+    """Whether this OpenCV's detector keeps a square that one threshold window alone found.
+
+    OpenCV 4.2 (Noetic) groups the squares found at the different windows and keeps only
+    squares of a group of two or more: with a single window it finds no marker at all (its
+    ``_filterTooCloseCandidates``; 4.6 keeps lone squares). Told by feature, once per
+    process: a clean 70 px marker with a 30 px white margin on a grey image is detected with
+    one 13 px window.
+    """
+    if not _SINGLE_WINDOW:
+        aruco = aruco_module()
+        d = get_dictionary(DEFAULT_DICTIONARY)
+        img = np.full((200, 200), 128, dtype=np.uint8)
+        img[35:165, 35:165] = generate_marker_image(d, 16, 70, border=30)
+        create = getattr(aruco, 'DetectorParameters_create', None)
+        params = create() if create is not None else aruco.DetectorParameters()
+        params.adaptiveThreshWinSizeMin = params.adaptiveThreshWinSizeMax = 13
+        params.adaptiveThreshWinSizeStep = 10
+        if has_detector_class():
+            ids = aruco.ArucoDetector(d, params).detectMarkers(img)[1]
+        else:
+            ids = aruco.detectMarkers(img, d, parameters=params)[1]
+        _SINGLE_WINDOW.append(ids is not None and 16 in np.ravel(ids).tolist())
+    return _SINGLE_WINDOW[0]
+
+
+def threshold_windows(adaptive_thresh_windows):
+    """The ``(min, max, step)`` handed to OpenCV for the ``adaptive_thresh_windows`` asked.
+
+    The same unless they give one window and :func:`keeps_single_window_squares` is False:
+    then ``max = min + step`` (two windows, ``min`` and ``min + step``), because one finds
+    nothing there. Raises ValueError unless ``3 <= min <= max`` and ``step >= 1``.
+    """
+    lo, hi, step = (int(v) for v in adaptive_thresh_windows)
+    if not (3 <= lo <= hi and step >= 1):
+        raise ValueError('adaptive_thresh_windows %r: expected (min, max, step) with '
+                         '3 <= min <= max and step >= 1' % (tuple(adaptive_thresh_windows),))
+    if hi - lo < step and not keeps_single_window_squares():
+        hi = lo + step
+    return lo, hi, step
+
+
 #: Default of ``min_marker_perimeter_rate`` (OpenCV's ``minMarkerPerimeterRate``).
 DEFAULT_MIN_MARKER_PERIMETER_RATE = 0.03
 
@@ -150,7 +198,8 @@ def detector_parameters(corner_refinement='edges',
     adaptive_thresh_windows : sequence of 3 int
         ``(min, max, step)``: OpenCV's ``adaptiveThreshWinSizeMin``, ``...Max``, ``...Step``,
         px. The image is thresholded once per window ``min, min + step, ... <= max`` (each
-        odd, >= 3): the cost of the detection grows with their number.
+        odd, >= 3): the cost of the detection grows with their number. One window is run
+        as two where OpenCV needs them (:func:`threshold_windows`).
     min_marker_perimeter_rate : float
         OpenCV's ``minMarkerPerimeterRate``: candidates whose perimeter is below this
         fraction of the image's larger side are ignored (> 0, < 4).
@@ -170,10 +219,7 @@ def detector_parameters(corner_refinement='edges',
     if not 0.0 <= rate < 1.0:
         raise ValueError('min_marker_distance_rate %r: expected a value in [0, 1)' % (rate,))
     params.minMarkerDistanceRate = rate
-    lo, hi, step = (int(v) for v in adaptive_thresh_windows)
-    if not (3 <= lo <= hi and step >= 1):
-        raise ValueError('adaptive_thresh_windows %r: expected (min, max, step) with '
-                         '3 <= min <= max and step >= 1' % (tuple(adaptive_thresh_windows),))
+    lo, hi, step = threshold_windows(adaptive_thresh_windows)
     params.adaptiveThreshWinSizeMin = lo
     params.adaptiveThreshWinSizeMax = hi
     params.adaptiveThreshWinSizeStep = step
