@@ -26,11 +26,19 @@ This module uses the true Jacobian above (it equals ``I`` only when ``u`` has
 no linear velocity or ``t = 0``).  ``W = B t / 2`` is kept as the thesis and
 the SPEC state it: it is the exact ``df/dn`` of the thesis' noise model.
 """
+import math
+
 import numpy as np
 
-from .ekf import ExtendedKalmanFilter
+from .angles import wrap_angle
+from .ekf import ExtendedKalmanFilter, PREDICTION_NON_FINITE, _as_square
 
 STATE_DIM = 3
+#: The hooks :meth:`VelocityIntegrator.prediction` writes out.
+_MODEL_HOOKS = ('calculate_f', 'calculate_A', 'calculate_B', 'calculate_W', '_wrap_state',
+                '_input')
+#: class -> whether its hooks are all VelocityIntegrator's
+_OWN_MODEL = {}
 #: Initial (and reset) covariance of the increment, as in the thesis.
 DEFAULT_P0_SCALE = 0.001
 
@@ -56,6 +64,43 @@ class VelocityIntegrator(ExtendedKalmanFilter):
         """Start a new increment: ``x = 0``, ``P = P0``."""
         self.x = np.zeros(STATE_DIM)
         self.P = np.copy(self.P0)
+
+    def prediction(self, inc_t=0.0, u=None, Q=None):
+        """:meth:`ExtendedKalmanFilter.prediction` of this model in Python floats.
+
+        The same ``f``, ``A``, ``W`` (module docstring), ``A P A^T + W Q W^T``, checks and
+        refusal, to rounding (3 x 3 products summed in order, not by BLAS); a subclass with
+        its own model hooks takes the generic path.
+        """
+        cls = type(self)
+        own = _OWN_MODEL.get(cls)
+        if own is None:
+            own = _OWN_MODEL[cls] = all(getattr(cls, n) is getattr(VelocityIntegrator, n)
+                                        for n in _MODEL_HOOKS)
+        if not own or self.x.shape != (STATE_DIM,):
+            return ExtendedKalmanFilter.prediction(self, inc_t, u, Q)
+        t = float(inc_t)
+        if t < 0.0:
+            raise ValueError('inc_t must be >= 0 s, got %r' % t)
+        if Q is None:
+            raise ValueError('prediction needs the process noise covariance Q')
+        vx, vy, w = self._input(u).tolist()
+        Q = _as_square(Q, 'Q', STATE_DIM).ravel().tolist()
+        dx, dy, psi = self.x.tolist()
+        c, s = math.cos(psi), math.sin(psi)
+        ct, st, h = c * t, s * t, 0.5 * t
+        x_new = [dx + (ct * vx - st * vy), dy + (st * vx + ct * vy), wrap_angle(psi + t * w)]
+        A = (1.0, 0.0, -t * (s * vx + c * vy), 0.0, 1.0, t * (c * vx - s * vy), 0.0, 0.0, 1.0)
+        W = (ct * h, -st * h, 0.0, st * h, ct * h, 0.0, 0.0, 0.0, t * h)
+        P = self.P.ravel().tolist()
+        M = [a + b for a, b in zip(_mul_t(_mul(A, P), A), _mul_t(_mul(W, Q), W))]
+        P_new = [0.5 * (M[i] + M[j]) for i, j in _SYM]
+        if not all(map(math.isfinite, x_new + P_new)):
+            self.counts[PREDICTION_NON_FINITE] += 1
+            return False
+        self.x = np.array(x_new)
+        self.P = np.array(P_new).reshape(STATE_DIM, STATE_DIM)
+        return True
 
     @staticmethod
     def _input(u):
@@ -89,3 +134,19 @@ class VelocityIntegrator(ExtendedKalmanFilter):
     def calculate_W(self, inc_t=0.0, u=None):
         """``W = df/dn = B t / 2``, shape (3, 3)."""
         return self.calculate_B(inc_t, u) * (0.5 * inc_t)
+
+
+#: Row-major (i, j) -> (ij, ji) of a 3 x 3 matrix, for ``(M + M^T) / 2``.
+_SYM = [(3 * i + j, 3 * j + i) for i in range(3) for j in range(3)]
+
+
+def _mul(a, b):
+    """``a b`` of two row-major 3 x 3 sequences."""
+    return [a[r] * b[c] + a[r + 1] * b[c + 3] + a[r + 2] * b[c + 6]
+            for r in (0, 3, 6) for c in (0, 1, 2)]
+
+
+def _mul_t(a, b):
+    """``a b^T`` of two row-major 3 x 3 sequences."""
+    return [a[r] * b[c] + a[r + 1] * b[c + 1] + a[r + 2] * b[c + 2]
+            for r in (0, 3, 6) for c in (0, 3, 6)]

@@ -7,6 +7,8 @@ planar covariance), the noisy odometry, the landmark map (LandmarkArray), its rv
 parser of a PointArray into the pipeline's input; and the simulator's and the bag writers'
 truth odometry, tf, detections and true marker map.
 """
+import struct
+
 import numpy as np
 import rospy
 from geometry_msgs.msg import Point, PoseStamped, PoseWithCovarianceStamped, TransformStamped
@@ -31,19 +33,60 @@ def _set_pose(pose_msg, pose):
     o.x, o.y, o.z, o.w = yaw_to_quaternion(pose[2])
 
 
-def pose_msg(stamp, frame, child_frame, pose, cov, vel, vcov):
-    """nav_msgs/Odometry of a planar pose (3,) + covariance (3, 3) and twist + covariance;
-    z, roll and pitch get :data:`PLANAR_FIXED_VARIANCE`."""
-    msg = Odometry()
+def _pose_fields(pose, cov, vel, vcov):
+    """The 85 doubles of :func:`pose_msg` after its header: position, orientation, pose
+    covariance (36), twist (linear, angular), twist covariance (36)."""
+    return ([float(pose[0]), float(pose[1]), 0.0] + list(yaw_to_quaternion(pose[2]))
+            + planar_covariance_6x6(cov, PLANAR_FIXED_VARIANCE)
+            + [float(vel[0]), float(vel[1]), 0.0, 0.0, 0.0, float(vel[2])]
+            + planar_covariance_6x6(vcov, PLANAR_FIXED_VARIANCE))
+
+
+def _noisy_fields(pose, cov, v, w, twist_cov):
+    """The 85 doubles of :func:`noisy_odometry_msg` after its header."""
+    return ([float(pose[0]), float(pose[1]), 0.0] + list(yaw_to_quaternion(pose[2]))
+            + planar_covariance_6x6(cov, 0.0) + [float(v), 0.0, 0.0, 0.0, 0.0, float(w)]
+            + [float(c) for c in twist_cov])
+
+
+def _fill_odometry(msg, stamp, frame, child_frame, f):
+    """Set an Odometry's header, child frame and the 85 doubles ``f``."""
     msg.header.stamp = stamp
     msg.header.frame_id = frame
     msg.child_frame_id = child_frame
-    _set_pose(msg.pose.pose, pose)
-    msg.pose.covariance = planar_covariance_6x6(cov, PLANAR_FIXED_VARIANCE)
-    msg.twist.twist.linear.x, msg.twist.twist.linear.y = float(vel[0]), float(vel[1])
-    msg.twist.twist.angular.z = float(vel[2])
-    msg.twist.covariance = planar_covariance_6x6(vcov, PLANAR_FIXED_VARIANCE)
+    p, tw = msg.pose.pose, msg.twist.twist
+    p.position.x, p.position.y, p.position.z = f[0:3]
+    p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = f[3:7]
+    msg.pose.covariance = f[7:43]
+    tw.linear.x, tw.linear.y, tw.linear.z = f[43:46]
+    tw.angular.x, tw.angular.y, tw.angular.z = f[46:49]
+    msg.twist.covariance = f[49:85]
     return msg
+
+
+_UINT32 = struct.Struct('<I')
+_ODOMETRY_HEAD = struct.Struct('<3I')
+_ODOMETRY_BODY = struct.Struct('<85d')
+
+
+def _odometry_bytes(stamp, frame, child_frame, f):
+    """ROS serialization of the Odometry :func:`_fill_odometry` makes (seq 0)."""
+    a, b = frame.encode('utf-8'), child_frame.encode('utf-8')
+    return b''.join((_ODOMETRY_HEAD.pack(0, stamp.secs, stamp.nsecs), _UINT32.pack(len(a)), a,
+                     _UINT32.pack(len(b)), b, _ODOMETRY_BODY.pack(*f)))
+
+
+def pose_msg(stamp, frame, child_frame, pose, cov, vel, vcov):
+    """nav_msgs/Odometry of a planar pose (3,) + covariance (3, 3) and twist + covariance;
+    z, roll and pitch get :data:`PLANAR_FIXED_VARIANCE`."""
+    return _fill_odometry(Odometry(), stamp, frame, child_frame,
+                          _pose_fields(pose, cov, vel, vcov))
+
+
+def pose_msg_bytes(stamp, frame, child_frame, pose, cov, vel, vcov):
+    """The serialized :func:`pose_msg` (bytes, what a bag stores), built without a message
+    object."""
+    return _odometry_bytes(stamp, frame, child_frame, _pose_fields(pose, cov, vel, vcov))
 
 
 def pose_with_covariance_msg(odometry):
@@ -82,16 +125,13 @@ def transform_msg(stamp, frame, child_frame, pose):
 def noisy_odometry_msg(stamp, frame, child_frame, pose, cov, v, w, twist_cov):
     """nav_msgs/Odometry of ``odomNoise``: the integrated noisy pose with its covariance
     (x, y, yaw; 0 elsewhere) and the noisy twist ``(v, 0, w)`` with ``twist_cov`` (36)."""
-    out = Odometry()
-    out.header.stamp = stamp
-    out.header.frame_id = frame
-    out.child_frame_id = child_frame
-    _set_pose(out.pose.pose, pose)
-    out.pose.covariance = planar_covariance_6x6(cov, 0.0)
-    out.twist.twist.linear.x = v
-    out.twist.twist.angular.z = w
-    out.twist.covariance = twist_cov
-    return out
+    return _fill_odometry(Odometry(), stamp, frame, child_frame,
+                          _noisy_fields(pose, cov, v, w, twist_cov))
+
+
+def noisy_odometry_bytes(stamp, frame, child_frame, pose, cov, v, w, twist_cov):
+    """The serialized :func:`noisy_odometry_msg` (bytes), built without a message object."""
+    return _odometry_bytes(stamp, frame, child_frame, _noisy_fields(pose, cov, v, w, twist_cov))
 
 
 def landmark_array(stamp, frame, entries):

@@ -33,26 +33,42 @@ import rospy
 from ar_markers_correction.core.outcomes import Status
 from ar_markers_correction.core.pipeline_runner import PipelineRunner
 from ar_markers_correction.core.transforms import planar_covariance_6x6, quaternion_to_yaw
-from ar_markers_correction.nodes.messages import (map_msg, noisy_odometry_msg, points_msg,
-                                                  pose_msg, smoothed_map_msg)
+from nav_msgs.msg import Odometry
+
+from ar_markers_correction.nodes.messages import (map_msg, noisy_odometry_bytes, points_msg,
+                                                  pose_msg, pose_msg_bytes, smoothed_map_msg)
 
 
 def _input_messages(bag_path, odom_topic, markers_topic, truth_topic):
-    """Input messages sorted by stamp; at equal stamps odometry goes first (as live)."""
+    """Input messages sorted by stamp; at equal stamps odometry goes first (as live).
+
+    Items ``(stamp s, order, index, topic, message, raw)``; ``raw`` is the bag's record of an
+    odometry message (``(type, bytes, md5sum, position, class)``), copied to the output as it
+    is, None for the other topics.
+    """
     items = []
     with rosbag.Bag(bag_path) as bag:
-        for topic, msg, t in bag.read_messages([odom_topic, markers_topic, truth_topic]):
+        for topic, rec, t in bag.read_messages([odom_topic, markers_topic, truth_topic],
+                                               raw=True):
+            msg = rec[4]()
+            msg.deserialize(rec[1])
+            raw = None
             if topic == markers_topic:
                 if not msg.markers:
                     continue
                 stamp, order = msg.markers[0].header.stamp, 1
             elif topic == odom_topic:
-                stamp, order = msg.header.stamp, 0
+                stamp, order, raw = msg.header.stamp, 0, rec
             else:
                 stamp, order = t, -1
-            items.append((stamp.to_sec(), order, len(items), topic, msg))
+            items.append((stamp.to_sec(), order, len(items), topic, msg, raw))
     items.sort(key=lambda it: it[:3])
     return items
+
+
+def _raw(msg_class, data):
+    """A record for ``rosbag.Bag.write(..., raw=True)``: ``data`` serialized ``msg_class``."""
+    return (msg_class._type, data, msg_class._md5sum, msg_class)
 
 
 class _Replay(object):
@@ -68,11 +84,11 @@ class _Replay(object):
             np.diag([sigma['sigma_v'] ** 2, 0.0, sigma['sigma_w'] ** 2]), 0.0)
         self.ts, self.poses, self.covs, self.ekf_t, self.stamps = [], [], [], [], []
 
-    def write(self, topic, msg, t):
+    def write(self, topic, msg, t, raw=False):
         if self.out:
-            self.out.write(topic, msg, t)
+            self.out.write(topic, msg, t, raw=raw)
 
-    def odom(self, stamp, msg):
+    def odom(self, stamp, msg, raw=None):
         """One /odom message through odomNoise and the EKF; the outputs it causes."""
         q = msg.pose.pose.orientation
         noisy, result = self.runner.odom(
@@ -94,12 +110,16 @@ class _Replay(object):
             if applied is not None:
                 self.write('/turtlebotEKF/map', map_msg(rospy.Time.from_sec(applied), 'map',
                                                         ekf.map_entries()), t)
-            self.write(self.odom_topic, msg, t)
+            if raw is not None:
+                self.write(self.odom_topic, raw, t, raw=True)
+            else:
+                self.write(self.odom_topic, msg, t)
             npose, ncov, v, w = noisy
-            self.write('/odomNoise', noisy_odometry_msg(t, 'odom_noise', 'base_link', npose,
-                                                        ncov, v, w, self.twist_cov), t)
-            self.write('/turtlebotEKF/pose', pose_msg(t + self.delay, 'map', 'base_link', pose,
-                                                      cov, *ekf.velocity_estimate()), t)
+            self.write('/odomNoise', _raw(Odometry, noisy_odometry_bytes(
+                t, 'odom_noise', 'base_link', npose, ncov, v, w, self.twist_cov)), t, raw=True)
+            self.write('/turtlebotEKF/pose', _raw(Odometry, pose_msg_bytes(
+                t + self.delay, 'map', 'base_link', pose, cov, *ekf.velocity_estimate())), t,
+                raw=True)
 
     def frame(self, stamp, msg):
         """One detector frame through the corrector (as dataGetter.py) and the EKF."""
@@ -154,13 +174,13 @@ def run_bag(in_bag, out_bag=None, progress=None, odom_topic='/odom',
     out = rosbag.Bag(out_bag, 'w') if out_bag else None
     replay = _Replay(runner, out, odom_topic)
     try:
-        for k, (stamp, _, _, topic, msg) in enumerate(items):
+        for k, (stamp, _, _, topic, msg, raw) in enumerate(items):
             if progress is not None and k % 500 == 0:
                 progress(k / float(max(1, len(items))))
             if topic == truth_topic:
                 replay.write(topic, msg, rospy.Time.from_sec(stamp))
             elif topic == odom_topic:
-                replay.odom(stamp, msg)
+                replay.odom(stamp, msg, raw)
             else:
                 replay.frame(stamp, msg)
         res = replay.result()
