@@ -66,6 +66,39 @@ def _input_messages(bag_path, odom_topic, markers_topic, truth_topic):
     return items
 
 
+class _BagTime(rospy.Time):
+    """A ``rospy.Time`` that compares with another in one step.
+
+    ``rosbag.Bag.write`` inserts every message's time into its sorted index, ~log2(n)
+    comparisons per message, and genpy's comparison of two times is several Python calls:
+    for the output bag's times this is most of the writer's cost.
+    """
+
+    __slots__ = ('_ns',)
+
+    def __init__(self, secs=0, nsecs=0):
+        rospy.Time.__init__(self, secs, nsecs)
+        self._ns = self.secs * 1000000000 + self.nsecs
+
+    def __lt__(self, other):
+        ns = getattr(other, '_ns', None)
+        return self._ns < ns if ns is not None else rospy.Time.__lt__(self, other)
+
+    def __le__(self, other):
+        ns = getattr(other, '_ns', None)
+        return self._ns <= ns if ns is not None else rospy.Time.__le__(self, other)
+
+    def __gt__(self, other):
+        ns = getattr(other, '_ns', None)
+        return self._ns > ns if ns is not None else rospy.Time.__gt__(self, other)
+
+    def __ge__(self, other):
+        ns = getattr(other, '_ns', None)
+        return self._ns >= ns if ns is not None else rospy.Time.__ge__(self, other)
+
+    __hash__ = rospy.Time.__hash__
+
+
 def _raw(msg_class, data):
     """A record for ``rosbag.Bag.write(..., raw=True)``: ``data`` serialized ``msg_class``."""
     return (msg_class._type, data, msg_class._md5sum, msg_class)
@@ -86,7 +119,7 @@ class _Replay(object):
 
     def write(self, topic, msg, t, raw=False):
         if self.out:
-            self.out.write(topic, msg, t, raw=raw)
+            self.out.write(topic, msg, _BagTime(t.secs, t.nsecs), raw=raw)
 
     def odom(self, stamp, msg, raw=None):
         """One /odom message through odomNoise and the EKF; the outputs it causes."""
