@@ -54,6 +54,7 @@ from ar_markers_correction.core import plausibility
 from ar_markers_correction.core.options import OptionTable, option
 from ar_markers_correction.core.outcomes import Status
 from ar_markers_correction.filters.angles import wrap_angle
+from ar_markers_correction.filters import mat3
 
 __all__ = ['OdomNoiseInjector', 'OdomNoiseStep', 'motion_model', 'motion_jacobians',
            'propagate_covariance', 'twist_covariance',
@@ -134,9 +135,14 @@ def motion_jacobians(pose, v, w, dt):
 
 def propagate_covariance(P, pose, v, w, dt, sigma_v, sigma_w):
     """``A P A^T + W diag(sigma_v**2, sigma_w**2) W^T`` at ``pose`` (before the step)."""
-    A, W = motion_jacobians(pose, v, w, dt)
-    P = A @ P @ A.T + W @ np.diag([sigma_v ** 2, sigma_w ** 2]) @ W.T
-    return 0.5 * (P + P.T)
+    yaw = float(pose[2])
+    c, s = math.cos(yaw), math.sin(yaw)
+    A = (1.0, 0.0, -v * s * dt, 0.0, 1.0, v * c * dt, 0.0, 0.0, 1.0)  # motion_jacobians'
+    W = (c * dt, 0.0, 0.0, s * dt, 0.0, 0.0, 0.0, dt, 0.0)            # W, a zero 3rd column
+    Q = (sigma_v ** 2, 0.0, 0.0, 0.0, sigma_w ** 2, 0.0, 0.0, 0.0, 0.0)
+    M = mat3.add(mat3.sandwich(A, np.asarray(P, dtype=float).ravel().tolist()),
+                 mat3.sandwich(W, Q))
+    return np.array(mat3.symmetrize(M)).reshape(3, 3)
 
 
 def twist_covariance(sigma_v, sigma_w):
@@ -388,10 +394,11 @@ class NoisyOdometry(object):
         if self.origin is None or step.reset:
             self.origin = (np.array(pose, dtype=float) if self.start_at_first_odom
                            else np.zeros(3))
-        c, s = math.cos(self.origin[2]), math.sin(self.origin[2])
-        out = np.array([self.origin[0] + c * step.x - s * step.y,
-                        self.origin[1] + s * step.x + c * step.y,
-                        wrap_angle(self.origin[2] + step.yaw)])
-        J = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        ox, oy, oyaw = self.origin.tolist()
+        c, s = math.cos(oyaw), math.sin(oyaw)
+        out = np.array([ox + c * step.x - s * step.y, oy + s * step.x + c * step.y,
+                        wrap_angle(oyaw + step.yaw)])
+        J = (c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
+        cov = mat3.sandwich(J, step.covariance.ravel().tolist())
         return (Status.RESET if step.reset else Status.OK), step, out, \
-            J.dot(step.covariance).dot(J.T)
+            np.array(cov).reshape(3, 3)

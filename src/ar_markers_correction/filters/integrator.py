@@ -32,6 +32,7 @@ import numpy as np
 
 from .angles import wrap_angle
 from .ekf import ExtendedKalmanFilter, PREDICTION_NON_FINITE, _as_square
+from .mat3 import add, sandwich, symmetrize
 
 STATE_DIM = 3
 #: The hooks :meth:`VelocityIntegrator.prediction` writes out.
@@ -93,8 +94,7 @@ class VelocityIntegrator(ExtendedKalmanFilter):
         A = (1.0, 0.0, -t * (s * vx + c * vy), 0.0, 1.0, t * (c * vx - s * vy), 0.0, 0.0, 1.0)
         W = (ct * h, -st * h, 0.0, st * h, ct * h, 0.0, 0.0, 0.0, t * h)
         P = self.P.ravel().tolist()
-        M = [a + b for a, b in zip(_mul_t(_mul(A, P), A), _mul_t(_mul(W, Q), W))]
-        P_new = [0.5 * (M[i] + M[j]) for i, j in _SYM]
+        P_new = symmetrize(add(sandwich(A, P), sandwich(W, Q)))
         if not all(map(math.isfinite, x_new + P_new)):
             self.counts[PREDICTION_NON_FINITE] += 1
             return False
@@ -134,19 +134,3 @@ class VelocityIntegrator(ExtendedKalmanFilter):
     def calculate_W(self, inc_t=0.0, u=None):
         """``W = df/dn = B t / 2``, shape (3, 3)."""
         return self.calculate_B(inc_t, u) * (0.5 * inc_t)
-
-
-#: Row-major (i, j) -> (ij, ji) of a 3 x 3 matrix, for ``(M + M^T) / 2``.
-_SYM = [(3 * i + j, 3 * j + i) for i in range(3) for j in range(3)]
-
-
-def _mul(a, b):
-    """``a b`` of two row-major 3 x 3 sequences."""
-    return [a[r] * b[c] + a[r + 1] * b[c + 3] + a[r + 2] * b[c + 6]
-            for r in (0, 3, 6) for c in (0, 1, 2)]
-
-
-def _mul_t(a, b):
-    """``a b^T`` of two row-major 3 x 3 sequences."""
-    return [a[r] * b[c] + a[r + 1] * b[c + 1] + a[r + 2] * b[c + 2]
-            for r in (0, 3, 6) for c in (0, 3, 6)]

@@ -12,15 +12,20 @@ Observed directly (the ``/odomNoise`` twist):
 
 .. math:: h(x) = H x, \\qquad H = I_3
 """
+import math
+
 import numpy as np
 
-from .ekf import (ExtendedKalmanFilter, _all_finite, _as_square, _as_vector, _eye, _inv_small,
-                  _quiet, _symmetrize, PREDICTION_NON_FINITE, NON_FINITE)
+from .ekf import (ACCEPTED, GATED, NON_FINITE, PREDICTION_NON_FINITE, ExtendedKalmanFilter,
+                  _all_finite, _as_square, _as_vector, _eye, _quiet, _symmetrize)
+from .gating import GateDecision
+from .mat3 import IDENTITY, add, apply, mul, sandwich, symmetrize
 
 STATE_DIM = 3
 #: The hooks :meth:`TurtlebotVelocityEkf.prediction` and ``update`` write out.
 _MODEL_HOOKS = ('calculate_f', 'calculate_A', 'calculate_B', 'calculate_W', 'calculate_h',
-                'calculate_H', 'residual', '_wrap_state')
+                'calculate_H', 'residual', '_wrap_state', '_screen', 'compatibilityTest',
+                '_threshold', '_record')
 #: class -> whether its hooks are all TurtlebotVelocityEkf's
 _OWN_MODEL = {}
 
@@ -77,27 +82,41 @@ class TurtlebotVelocityEkf(ExtendedKalmanFilter):
         return True
 
     def update(self, y, R, s=None):
-        """:meth:`ExtendedKalmanFilter.update` with ``H = I`` written out (the same gate,
-        refusals and Joseph form; the products by ``I`` left out)."""
-        if not self._own_model():
+        """:meth:`ExtendedKalmanFilter.update` with ``H = I`` written out in Python floats.
+
+        The same gate (``d^2`` of ``Z = P + R``), refusals and Joseph form, to rounding; a
+        case the closed forms do not settle (``Z`` not shown positive definite by its minors,
+        or its determinant over- or underflowing) and a subclass with its own hooks take the
+        generic path.
+        """
+        if not self._own_model() or self.innovation_angle is not None:
             return ExtendedKalmanFilter.update(self, y, R, s)
-        y = _as_vector(y, 'y', STATE_DIM)
-        R = _as_square(R, 'R', STATE_DIM)
-        P = self.P
-        with _quiet():
-            z = self.residual(y, self.x)
-            Z = _symmetrize(P + R)
-            decision = self._screen(z, Z)
-            if not decision.accepted:
-                return self._record(decision)
-            K = P.dot(_inv_small(Z))
-            x_new = self._wrap_state(self.x + K.dot(z))
-            I_K = _eye(STATE_DIM) - K
-            P_new = _symmetrize(I_K.dot(P).dot(I_K.T) + K.dot(R).dot(K.T))
-        if not _all_finite(x_new, P_new):
+        y = _as_vector(y, 'y', STATE_DIM).tolist()
+        r = _as_square(R, 'R', STATE_DIM).ravel().tolist()
+        x, P = self.x.tolist(), self.P.ravel().tolist()
+        z = [a - b for a, b in zip(y, x)]
+        Z = symmetrize(add(P, r))
+        thr = self._threshold(STATE_DIM)
+        if not all(map(math.isfinite, z + Z)):
+            return self._record(GateDecision(False, float('nan'), thr, STATE_DIM, NON_FINITE))
+        Zi = _inverse_pd(Z)
+        if Zi is None:
+            return ExtendedKalmanFilter.update(self, y, R, s)
+        d2 = _dot(z, apply(Zi, z))
+        if not math.isfinite(d2):
+            return self._record(GateDecision(False, d2, thr, STATE_DIM, NON_FINITE))
+        accepted = bool(d2 < thr)
+        decision = GateDecision(accepted, d2, thr, STATE_DIM, ACCEPTED if accepted else GATED)
+        if not accepted:
+            return self._record(decision)
+        K = mul(P, Zi)
+        x_new = self._wrap_state(np.array(add(x, apply(K, z))))
+        I_K = [a - k for a, k in zip(IDENTITY, K)]
+        P_new = symmetrize(add(sandwich(I_K, P), sandwich(K, r)))
+        if not all(map(math.isfinite, x_new.tolist() + P_new)):
             return self._record(decision._replace(accepted=False, reason=NON_FINITE))
         self.x = x_new
-        self.P = P_new
+        self.P = np.array(P_new).reshape(STATE_DIM, STATE_DIM)
         return self._record(decision)
 
     def calculate_f(self, inc_t=0.0, u=None):
@@ -123,3 +142,23 @@ class TurtlebotVelocityEkf(ExtendedKalmanFilter):
     def calculate_H(self, s=None):
         """``H = dh/dx = I``, shape (3, 3)."""
         return _eye(STATE_DIM).copy()
+
+
+def _dot(a, b):
+    """``a . b`` of two 3-vectors."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _inverse_pd(Z):
+    """Inverse (row-major 9) of the symmetric 3 x 3 ``Z`` when its leading minors show it
+    positive definite and its determinant is finite and non-zero; None otherwise."""
+    a, b, c, d, e, f, g, h, i = Z
+    A, B, C = e * i - f * h, f * g - d * i, d * h - e * g
+    det = a * A + b * B + c * C
+    m2 = a * e - b * d
+    if not (a > 0.0 and m2 > 0.0 and det > 0.0 and math.isfinite(a) and math.isfinite(m2)
+            and math.isfinite(det)):
+        return None
+    return [A / det, (c * h - b * i) / det, (b * f - c * e) / det,
+            B / det, (a * i - c * g) / det, (c * d - a * f) / det,
+            C / det, (b * g - a * h) / det, (a * e - b * d) / det]
