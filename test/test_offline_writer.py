@@ -62,7 +62,9 @@ def test_bag_time_orders_as_rospy_time():
     times = [rospy.Time(int(s), int(n)) for s, n in zip(rng.integers(0, 5, 40),
                                                         rng.integers(0, 10 ** 9, 40))]
     times += [rospy.Time(2, 0), rospy.Time(2, 0)]
-    fast = [offline._BagTime(t.secs, t.nsecs) for t in times]
+    fast = [offline._BagTime(t.secs, t.nsecs) if k % 2 else offline._BagTime.of(t)
+            for k, t in enumerate(times)]
+    assert all((f.secs, f.nsecs) == (t.secs, t.nsecs) for f, t in zip(fast, times))
     for a, fa in zip(times, fast):
         for b, fb in zip(times, fast):
             assert (fa < fb, fa <= fb, fa > fb, fa >= fb, fa == fb) == \

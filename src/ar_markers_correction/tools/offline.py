@@ -98,6 +98,14 @@ class _BagTime(rospy.Time):
 
     __hash__ = rospy.Time.__hash__
 
+    @classmethod
+    def of(cls, t):
+        """The same time as the (canonical) ``genpy.Time`` ``t``, built without its checks."""
+        b = cls.__new__(cls)
+        b.secs, b.nsecs = t.secs, t.nsecs
+        b._ns = t.secs * 1000000000 + t.nsecs
+        return b
+
 
 def _raw(msg_class, data):
     """A record for ``rosbag.Bag.write(..., raw=True)``: ``data`` serialized ``msg_class``."""
@@ -119,7 +127,7 @@ class _Replay(object):
 
     def write(self, topic, msg, t, raw=False):
         if self.out:
-            self.out.write(topic, msg, _BagTime(t.secs, t.nsecs), raw=raw)
+            self.out.write(topic, msg, _BagTime.of(t), raw=raw)
 
     def odom(self, stamp, msg, raw=None):
         """One /odom message through odomNoise and the EKF; the outputs it causes."""
@@ -136,9 +144,10 @@ class _Replay(object):
         self.poses.append(pose)
         self.covs.append(cov)
         self.ekf_t.append(ekf.odom_time())
-        self.stamps.append(msg.header.stamp + self.delay)
+        t = msg.header.stamp
+        pose_stamp = t + self.delay if self.delay else t
+        self.stamps.append(pose_stamp)
         if self.out:
-            t = msg.header.stamp
             applied = result.last_applied()
             if applied is not None:
                 self.write('/turtlebotEKF/map', map_msg(rospy.Time.from_sec(applied), 'map',
@@ -151,7 +160,7 @@ class _Replay(object):
             self.write('/odomNoise', _raw(Odometry, noisy_odometry_bytes(
                 t, 'odom_noise', 'base_link', npose, ncov, v, w, self.twist_cov)), t, raw=True)
             self.write('/turtlebotEKF/pose', _raw(Odometry, pose_msg_bytes(
-                t + self.delay, 'map', 'base_link', pose, cov, *ekf.velocity_estimate())), t,
+                pose_stamp, 'map', 'base_link', pose, cov, *ekf.velocity_estimate())), t,
                 raw=True)
 
     def frame(self, stamp, msg):
