@@ -18,8 +18,9 @@ a linear model and cannot re-decide the gate or the new-landmark rules). The cos
 the frames re-applied, bounded by ``max_marker_age``.
 
 :func:`clone` copies one component's state for the history: its own ``clone()`` when it has
-one, else a copy one level deep (arrays and containers copied, their elements shared — the
-filters reassign their arrays rather than change elements of shared ones).
+one, for the package's filters a copy one level deep (arrays and containers copied, their
+elements shared — these filters reassign their arrays rather than change elements of shared
+ones), else ``copy.deepcopy``.
 """
 import collections
 import copy
@@ -32,14 +33,25 @@ Entry = collections.namedtuple('Entry', ['stamp', 'markers', 'state'])
 _CONTAINERS = (list, dict, set, collections.deque)
 
 
+def _one_level_types():
+    """The package's classes whose state a one-level copy captures (their arrays are
+    reassigned or copied before a change, never changed in place through a shared one)."""
+    from ar_markers_correction.filters import TurtlebotEkfSlam, VelocityIntegrator
+    return (TurtlebotEkfSlam, VelocityIntegrator)
+
+
 def clone(obj):
     """A copy of ``obj`` that later changes to ``obj`` do not reach (see the module
-    docstring); None stays None."""
+    docstring): its own ``clone()``, a one-level copy for the package's filters, else
+    ``copy.deepcopy`` (a student's class may keep its state in nested objects); None stays
+    None."""
     if obj is None:
         return None
     own = getattr(obj, 'clone', None)
     if own is not None:
         return own()
+    if type(obj) not in _one_level_types():
+        return copy.deepcopy(obj)
     out = copy.copy(obj)
     for name, value in vars(obj).items():
         if isinstance(value, np.ndarray):

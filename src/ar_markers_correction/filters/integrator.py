@@ -26,11 +26,20 @@ This module uses the true Jacobian above (it equals ``I`` only when ``u`` has
 no linear velocity or ``t = 0``).  ``W = B t / 2`` is kept as the thesis and
 the SPEC state it: it is the exact ``df/dn`` of the thesis' noise model.
 """
+import math
+
 import numpy as np
 
-from .ekf import ExtendedKalmanFilter
+from .angles import wrap_angle
+from .ekf import ExtendedKalmanFilter, PREDICTION_NON_FINITE, _as_square
+from .mat3 import add, sandwich, symmetrize
 
 STATE_DIM = 3
+#: The hooks :meth:`VelocityIntegrator.prediction` writes out.
+_MODEL_HOOKS = ('calculate_f', 'calculate_A', 'calculate_B', 'calculate_W', '_wrap_state',
+                '_input')
+#: class -> whether its hooks are all VelocityIntegrator's
+_OWN_MODEL = {}
 #: Initial (and reset) covariance of the increment, as in the thesis.
 DEFAULT_P0_SCALE = 0.001
 
@@ -57,6 +66,42 @@ class VelocityIntegrator(ExtendedKalmanFilter):
         self.x = np.zeros(STATE_DIM)
         self.P = np.copy(self.P0)
 
+    def prediction(self, inc_t=0.0, u=None, Q=None):
+        """:meth:`ExtendedKalmanFilter.prediction` of this model in Python floats.
+
+        The same ``f``, ``A``, ``W`` (module docstring), ``A P A^T + W Q W^T``, checks and
+        refusal, to rounding (3 x 3 products summed in order, not by BLAS); a subclass with
+        its own model hooks takes the generic path.
+        """
+        cls = type(self)
+        own = _OWN_MODEL.get(cls)
+        if own is None:
+            own = _OWN_MODEL[cls] = all(getattr(cls, n) is getattr(VelocityIntegrator, n)
+                                        for n in _MODEL_HOOKS)
+        if not own or self.x.shape != (STATE_DIM,):
+            return ExtendedKalmanFilter.prediction(self, inc_t, u, Q)
+        t = float(inc_t)
+        if t < 0.0:
+            raise ValueError('inc_t must be >= 0 s, got %r' % t)
+        if Q is None:
+            raise ValueError('prediction needs the process noise covariance Q')
+        vx, vy, w = self._input(u).tolist()
+        Q = _as_square(Q, 'Q', STATE_DIM).ravel().tolist()
+        dx, dy, psi = self.x.tolist()
+        c, s = math.cos(psi), math.sin(psi)
+        ct, st, h = c * t, s * t, 0.5 * t
+        x_new = [dx + (ct * vx - st * vy), dy + (st * vx + ct * vy), wrap_angle(psi + t * w)]
+        A = (1.0, 0.0, -t * (s * vx + c * vy), 0.0, 1.0, t * (c * vx - s * vy), 0.0, 0.0, 1.0)
+        W = (ct * h, -st * h, 0.0, st * h, ct * h, 0.0, 0.0, 0.0, t * h)
+        P = self.P.ravel().tolist()
+        P_new = symmetrize(add(sandwich(A, P), sandwich(W, Q)))
+        if not all(map(math.isfinite, x_new + P_new)):
+            self.counts[PREDICTION_NON_FINITE] += 1
+            return False
+        self.x = np.array(x_new)
+        self.P = np.array(P_new).reshape(STATE_DIM, STATE_DIM)
+        return True
+
     @staticmethod
     def _input(u):
         """``u`` as a float vector ``[vx, vy, w]``."""
@@ -74,10 +119,9 @@ class VelocityIntegrator(ExtendedKalmanFilter):
         """``A = df/dx`` (true Jacobian, see the module docstring), (3, 3)."""
         vx, vy, _ = self._input(u)
         c, s = np.cos(self.x[2]), np.sin(self.x[2])
-        A = np.eye(STATE_DIM)
-        A[0, 2] = -inc_t * (s * vx + c * vy)
-        A[1, 2] = inc_t * (c * vx - s * vy)
-        return A
+        return np.array([[1.0, 0.0, -inc_t * (s * vx + c * vy)],
+                         [0.0, 1.0, inc_t * (c * vx - s * vy)],
+                         [0.0, 0.0, 1.0]])
 
     def calculate_B(self, inc_t=0.0, u=None):
         """``B = df/du``, shape (3, 3)."""

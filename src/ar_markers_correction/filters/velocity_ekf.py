@@ -12,11 +12,22 @@ Observed directly (the ``/odomNoise`` twist):
 
 .. math:: h(x) = H x, \\qquad H = I_3
 """
+import math
+
 import numpy as np
 
-from .ekf import ExtendedKalmanFilter
+from .ekf import (ACCEPTED, GATED, NON_FINITE, PREDICTION_NON_FINITE, ExtendedKalmanFilter,
+                  _all_finite, _as_square, _as_vector, _eye, _quiet, _symmetrize)
+from .gating import GateDecision
+from .mat3 import IDENTITY, add, apply, mul, sandwich, symmetrize
 
 STATE_DIM = 3
+#: The hooks :meth:`TurtlebotVelocityEkf.prediction` and ``update`` write out.
+_MODEL_HOOKS = ('calculate_f', 'calculate_A', 'calculate_B', 'calculate_W', 'calculate_h',
+                'calculate_H', 'residual', '_wrap_state', '_screen', 'compatibilityTest',
+                '_threshold', '_record')
+#: class -> whether its hooks are all TurtlebotVelocityEkf's
+_OWN_MODEL = {}
 
 
 class TurtlebotVelocityEkf(ExtendedKalmanFilter):
@@ -40,13 +51,81 @@ class TurtlebotVelocityEkf(ExtendedKalmanFilter):
         ExtendedKalmanFilter.__init__(self, x, P,
                                       gate_probability=gate_probability)
 
+    def _own_model(self):
+        """True while the model hooks are this class' (a subclass' own hooks take the
+        generic path of :class:`ExtendedKalmanFilter`)."""
+        cls = type(self)
+        own = _OWN_MODEL.get(cls)
+        if own is None:
+            own = _OWN_MODEL[cls] = all(getattr(cls, n) is getattr(TurtlebotVelocityEkf, n)
+                                        for n in _MODEL_HOOKS)
+        return own
+
+    def prediction(self, inc_t=0.0, u=None, Q=None):
+        """:meth:`ExtendedKalmanFilter.prediction` with ``A = I``, ``W = t I`` written out:
+        ``x`` unchanged, ``P <- P + t Q t`` (the generic products' numbers exactly)."""
+        if not self._own_model():
+            return ExtendedKalmanFilter.prediction(self, inc_t, u, Q)
+        inc_t = float(inc_t)
+        if inc_t < 0.0:
+            raise ValueError('inc_t must be >= 0 s, got %r' % inc_t)
+        if Q is None:
+            raise ValueError('prediction needs the process noise covariance Q')
+        Q = _as_square(Q, 'Q', STATE_DIM)
+        with _quiet():
+            P_new = _symmetrize(self.P + (Q * inc_t) * inc_t)
+        if not _all_finite(P_new):
+            self.counts[PREDICTION_NON_FINITE] += 1
+            return False
+        self.x = self.x.copy()
+        self.P = P_new
+        return True
+
+    def update(self, y, R, s=None):
+        """:meth:`ExtendedKalmanFilter.update` with ``H = I`` written out in Python floats.
+
+        The same gate (``d^2`` of ``Z = P + R``), refusals and Joseph form, to rounding; a
+        case the closed forms do not settle (``Z`` not shown positive definite by its minors,
+        or its determinant over- or underflowing) and a subclass with its own hooks take the
+        generic path.
+        """
+        if not self._own_model() or self.innovation_angle is not None:
+            return ExtendedKalmanFilter.update(self, y, R, s)
+        y = _as_vector(y, 'y', STATE_DIM).tolist()
+        r = _as_square(R, 'R', STATE_DIM).ravel().tolist()
+        x, P = self.x.tolist(), self.P.ravel().tolist()
+        z = [a - b for a, b in zip(y, x)]
+        Z = symmetrize(add(P, r))
+        thr = self._threshold(STATE_DIM)
+        if not all(map(math.isfinite, z + Z)):
+            return self._record(GateDecision(False, float('nan'), thr, STATE_DIM, NON_FINITE))
+        Zi = _inverse_pd(Z)
+        if Zi is None:
+            return ExtendedKalmanFilter.update(self, y, R, s)
+        d2 = _dot(z, apply(Zi, z))
+        if not math.isfinite(d2):
+            return self._record(GateDecision(False, d2, thr, STATE_DIM, NON_FINITE))
+        accepted = bool(d2 < thr)
+        decision = GateDecision(accepted, d2, thr, STATE_DIM, ACCEPTED if accepted else GATED)
+        if not accepted:
+            return self._record(decision)
+        K = mul(P, Zi)
+        x_new = self._wrap_state(np.array(add(x, apply(K, z))))
+        I_K = [a - k for a, k in zip(IDENTITY, K)]
+        P_new = symmetrize(add(sandwich(I_K, P), sandwich(K, r)))
+        if not all(map(math.isfinite, x_new.tolist() + P_new)):
+            return self._record(decision._replace(accepted=False, reason=NON_FINITE))
+        self.x = x_new
+        self.P = np.array(P_new).reshape(STATE_DIM, STATE_DIM)
+        return self._record(decision)
+
     def calculate_f(self, inc_t=0.0, u=None):
         """Computes ``f(x, u) = A x + B u = x`` (no input), shape (3,)."""
         return self.calculate_A(inc_t, u).dot(self.x)
 
     def calculate_A(self, inc_t=0.0, u=None):
         """``A = df/dx = I``, shape (3, 3)."""
-        return np.eye(STATE_DIM)
+        return _eye(STATE_DIM).copy()
 
     def calculate_B(self, inc_t=0.0, u=None):
         """``B = df/du``: the model has no input, shape (3, 0)."""
@@ -54,7 +133,7 @@ class TurtlebotVelocityEkf(ExtendedKalmanFilter):
 
     def calculate_W(self, inc_t=0.0, u=None):
         """``W = df/dn = t I``, shape (3, 3)."""
-        return inc_t * np.eye(STATE_DIM)
+        return inc_t * _eye(STATE_DIM)
 
     def calculate_h(self, s=None):
         """``h(x) = H x``, shape (3,)."""
@@ -62,4 +141,24 @@ class TurtlebotVelocityEkf(ExtendedKalmanFilter):
 
     def calculate_H(self, s=None):
         """``H = dh/dx = I``, shape (3, 3)."""
-        return np.eye(STATE_DIM)
+        return _eye(STATE_DIM).copy()
+
+
+def _dot(a, b):
+    """``a . b`` of two 3-vectors."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _inverse_pd(Z):
+    """Inverse (row-major 9) of the symmetric 3 x 3 ``Z`` when its leading minors show it
+    positive definite and its determinant is finite and non-zero; None otherwise."""
+    a, b, c, d, e, f, g, h, i = Z
+    A, B, C = e * i - f * h, f * g - d * i, d * h - e * g
+    det = a * A + b * B + c * C
+    m2 = a * e - b * d
+    if not (a > 0.0 and m2 > 0.0 and det > 0.0 and math.isfinite(a) and math.isfinite(m2)
+            and math.isfinite(det)):
+        return None
+    return [A / det, (c * h - b * i) / det, (b * f - c * e) / det,
+            B / det, (a * i - c * g) / det, (c * d - a * f) / det,
+            C / det, (b * g - a * h) / det, (a * e - b * d) / det]
