@@ -32,7 +32,7 @@ def test_truth_increments_in_the_start_frame():
                                atol=1e-12)
 
 
-@pytest.mark.parametrize('a_true, b_true', [(0.3, 0.02), (0.05, 0.05)])
+@pytest.mark.parametrize('a_true, b_true', [(0.3, 0.02), (0.2, 0.05)])
 def test_the_fit_recovers_the_model_that_made_the_residuals(a_true, b_true):
     rng = np.random.default_rng(4)
     n, tau = 3000, 1.0
@@ -49,6 +49,7 @@ def test_the_fit_recovers_the_model_that_made_the_residuals(a_true, b_true):
     # the residuals normalised by the fitted variances have unit variance
     Vf = tau * (a * a * S[:, 2] + 2 * a * b * S[:, 1] + b * b * S[:, 0])
     assert np.mean(r ** 2 / Vf) == pytest.approx(1.0, abs=0.06)
+    assert np.max(np.abs(Vf / V - 1.0)) < 0.15
 
 
 def test_no_speed_term_for_the_sideways_axis():

@@ -12,8 +12,9 @@ heading). Over a window of odometry pieces the variance of one axis is then
 maximum-likelihood ``(a, b)`` of an axis minimise ``Σ log V + r²/V`` over the windows, ``r``
 the window's residual (the true increment − the odometry's, in the window's start frame): a
 2-parameter problem per axis, solved here by a coarse log grid refined around its best
-point (the likelihood is smooth and has one minimum in practice; the grid bounds it away
-from 0 and the refinement gives 3 significant digits). The sideways axis has no speed term
+point, each round's grid two steps of the previous one wide (the likelihood is smooth and has
+one minimum in practice; the grid bounds it away from 0; after the default 4 rounds the step
+is 2e-5 decades). The sideways axis has no speed term
 on a differential drive (``a = 0``).
 
 The cross terms (a heading error moving the position) are left out of the fit; the full
@@ -73,6 +74,7 @@ def fit_axis(r, S, tau, speed_term=True, grid=41, rounds=4):
     a_grid = np.logspace(-4, 1, grid) if speed_term else np.zeros(1)
     b_grid = np.logspace(-5, 0, grid)
     best = None
+    span = 0.15                        # decades: the coarse grid's step (5 / 40 = 0.125)
     for _ in range(rounds):
         for a in a_grid:
             for b in b_grid:
@@ -80,8 +82,9 @@ def fit_axis(r, S, tau, speed_term=True, grid=41, rounds=4):
                 if best is None or f < best[0]:
                     best = (f, a, b)
         _, a0, b0 = best
-        a_grid = a0 * np.logspace(-0.3, 0.3, 13) if speed_term else np.zeros(1)
-        b_grid = b0 * np.logspace(-0.3, 0.3, 13)
+        a_grid = a0 * np.logspace(-span, span, 13) if speed_term else np.zeros(1)
+        b_grid = b0 * np.logspace(-span, span, 13)
+        span /= 6.0                    # each round's grid spans two steps of the last one's
     return float(best[1]), float(best[2])
 
 
