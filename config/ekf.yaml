@@ -28,7 +28,8 @@ initial_pose_from_odom: true              # start (and restart) at the first odo
 relocalization_sigma: [0.3, 0.3, 0.2]     # initial pose σ (m, m, rad) when starting on a saved map
 gate_probability: 0.99                    # χ² gate of a sighting, 2 dof
 refilter_late_frames: true                # a frame older than one already applied is applied at its own stamp by re-filtering from the saved state (off: dropped as markers_stale)
-first_estimate_jacobians: false           # FEJ-EKF: H at the first estimates (filters/slam.py); off = textbook (experimental)
+slam_filter: textbook                     # textbook: the EKF-SLAM of filters/slam.py; fej: its First-Estimates Jacobians; invariant: the right-invariant EKF of filters/invariant_slam.py (textbook, fej, invariant)
+first_estimate_jacobians: false           # old name of slam_filter: fej (true selects fej whatever slam_filter says) (experimental)
 # -- velocity filter
 velocity_P0: 0.05                         # initial variance of the velocity filter, (m/s)² and (rad/s)²
 velocity_Q: [100.0, 100.0, 100.0]         # random-walk intensity of [vx, vy, w] (thesis: 0.02, which lags ~0.5 s)

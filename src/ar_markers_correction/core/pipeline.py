@@ -27,6 +27,7 @@ import numpy as np
 
 from ar_markers_correction.filters import TurtlebotEkfSlam, TurtlebotVelocityEkf, VelocityIntegrator
 from ar_markers_correction.filters.ekf import GATED
+from ar_markers_correction.filters.invariant_slam import InvariantEkfSlam
 from ar_markers_correction.core import (landmark_init, localization, lost_robot,
                                         measurement_model, motion_model, plausibility, rewind,
                                         timeline)
@@ -52,10 +53,22 @@ SLAM_OPTIONS = OptionTable('EKF-SLAM', [
     option('refilter_late_frames', True,
            'a frame older than one already applied is applied at its own stamp by '
            're-filtering from the saved state (off: dropped as markers_stale)', group='EKF-SLAM'),
+    option('slam_filter', 'textbook',
+           'textbook: the EKF-SLAM of filters/slam.py; fej: its First-Estimates Jacobians; '
+           'invariant: the right-invariant EKF of filters/invariant_slam.py',
+           choices=('textbook', 'fej', 'invariant'), group='EKF-SLAM'),
     option('first_estimate_jacobians', False,
-           'FEJ-EKF: H at the first estimates (filters/slam.py); off = textbook',
+           'old name of slam_filter: fej (true selects fej whatever slam_filter says)',
            group='EKF-SLAM', experimental=True),
 ])
+#: The EKF-SLAM class of each ``slam_filter``.
+SLAM_FILTERS = {'textbook': TurtlebotEkfSlam, 'fej': TurtlebotEkfSlam,
+                'invariant': InvariantEkfSlam}
+
+
+def slam_filter(params):
+    """The ``slam_filter`` of merged ``params`` (``first_estimate_jacobians``: ``'fej'``)."""
+    return 'fej' if params['first_estimate_jacobians'] else params['slam_filter']
 
 #: Every option of the pipeline, grouped by component.
 OPTIONS = combine('EKF', SLAM_OPTIONS, motion_model.OPTIONS, measurement_model.OPTIONS,
@@ -102,7 +115,8 @@ class EkfSlamPipeline(object):
     def __init__(self, params=None, filter_classes=None, history=False):
         self.params = merge_params(params)
         classes = {'TurtlebotVelocityEkf': TurtlebotVelocityEkf,
-                   'VelocityIntegrator': VelocityIntegrator, 'TurtlebotEkfSlam': TurtlebotEkfSlam}
+                   'VelocityIntegrator': VelocityIntegrator,
+                   'TurtlebotEkfSlam': SLAM_FILTERS[slam_filter(self.params)]}
         classes.update(filter_classes or {})
         self._slam_cls = classes['TurtlebotEkfSlam']
         self.motion = motion_model.MotionModel(self.params, classes['TurtlebotVelocityEkf'],
@@ -151,7 +165,7 @@ class EkfSlamPipeline(object):
         if hasattr(self.slam, 'gate_probability'):
             self.slam.gate_probability = float(p['gate_probability'])
         if hasattr(self.slam, 'first_estimate_jacobians'):
-            self.slam.first_estimate_jacobians = bool(p['first_estimate_jacobians'])
+            self.slam.first_estimate_jacobians = slam_filter(p) == 'fej'
         self.book = LandmarkBook(self.prior_map)
 
     def _reset_localizer(self, x0, P0):
