@@ -38,7 +38,6 @@ def mat(x):
 
 def vec(M, psi_near=0.0):
     """State of a group matrix (the heading unwrapped near ``psi_near``)."""
-    k = M.shape[0] - 3
     psi = math.atan2(M[1, 0], M[0, 0])
     psi += 2 * math.pi * round((psi_near - psi) / (2 * math.pi))
     return np.concatenate([M[:2, 2], [psi], M[:2, 3:].T.reshape(-1)])
@@ -56,7 +55,6 @@ def hat(xi):
 
 
 def vee(A):
-    k = A.shape[0] - 3
     return np.concatenate([A[:2, 2], [A[1, 0]], A[:2, 3:].T.reshape(-1)])
 
 
@@ -174,7 +172,8 @@ def test_structured_steps_equal_the_dense_error_coordinate_reference():
         Rs = [np.diag([1e-2, 3e-2])] * len(ss)
         da = a.update_batch(ys, Rs, ss)
         db = [b.update_dense(y, R, s) for y, R, s in zip(ys, Rs, ss)]
-        assert [d.mahalanobis_sq for d in da] == pytest.approx([d.mahalanobis_sq for d in db], rel=1e-9)
+        assert [d.mahalanobis_sq for d in da] == pytest.approx(
+            [d.mahalanobis_sq for d in db], rel=1e-9)
         np.testing.assert_allclose(a.x, b.x, atol=1e-12)
         np.testing.assert_allclose(a.P, b.P, atol=1e-12)
         assert np.array_equal(a.P, a.P.T)

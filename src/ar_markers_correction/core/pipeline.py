@@ -70,6 +70,7 @@ def slam_filter(params):
     """The ``slam_filter`` of merged ``params`` (``first_estimate_jacobians``: ``'fej'``)."""
     return 'fej' if params['first_estimate_jacobians'] else params['slam_filter']
 
+
 #: Every option of the pipeline, grouped by component.
 OPTIONS = combine('EKF', SLAM_OPTIONS, motion_model.OPTIONS, measurement_model.OPTIONS,
                   landmark_init.OPTIONS, timeline.OPTIONS, lost_robot.OPTIONS,
