@@ -1,18 +1,17 @@
 """Right-invariant EKF-SLAM (``filters/invariant_slam.py``, ``slam_filter: invariant``).
 
 Oracles independent of the code under test: the group ``SE_{1+k}(2)`` as homogeneous
-matrices with scipy's matrix exponential and logarithm (the Jacobians of the group error by
-finite differences), a linear Kalman filter written here (the known-heading special case, where
-the model is linear and Gaussian), the dense error-coordinate formulation beside the structured
-one, the information along the unobservable directions, and the textbook filter on a bundled
-simulated run.
+matrices with the matrix exponential and logarithm as power series (the Jacobians of the
+group error by finite differences), a linear Kalman filter written here (the known-heading
+special case, where the model is linear and Gaussian), the dense error-coordinate formulation
+beside the structured one, the information along the unobservable directions, and the textbook
+filter on a bundled simulated run.
 """
 import math
 import os
 
 import numpy as np
 import pytest
-from scipy.linalg import expm, logm
 
 from ar_markers_correction.core.pipeline import DEFAULTS, EkfSlamPipeline
 from ar_markers_correction.filters import TurtlebotEkfSlam
@@ -24,6 +23,30 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 # -- the group as matrices (the oracle) ---------------------------------------------------
+def expm(A):
+    """Matrix exponential: Taylor series with scaling and squaring."""
+    s = max(0, int(math.ceil(math.log(max(np.abs(A).sum(axis=1).max(), 1e-300), 2)))) + 4
+    B = A / 2.0 ** s
+    out, term = np.eye(len(A)), np.eye(len(A))
+    for k in range(1, 20):
+        term = term.dot(B) / k
+        out = out + term
+    for _ in range(s):
+        out = out.dot(out)
+    return out
+
+
+def logm(M):
+    """Matrix logarithm near the identity: the series of log(I + A)."""
+    A = M - np.eye(len(M))
+    assert np.abs(A).max() < 0.1
+    out, term = np.zeros_like(A), np.eye(len(M))
+    for k in range(1, 30):
+        term = term.dot(A)
+        out = out + (-1) ** (k + 1) * term / k
+    return out
+
+
 def mat(x):
     """(3 + k) x (3 + k) matrix of the state [x, y, psi, l...]."""
     k = (len(x) - 3) // 2
@@ -60,7 +83,7 @@ def vee(A):
 
 def log_error(M_true, M_est):
     """xi with M_true = exp(xi) M_est."""
-    return vee(np.real(logm(M_true.dot(np.linalg.inv(M_est)))))
+    return vee(logm(M_true.dot(np.linalg.inv(M_est))))
 
 
 def h_of(x, s):
