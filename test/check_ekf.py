@@ -406,18 +406,24 @@ class TestEkfNode(unittest.TestCase):
         self.assertEqual(len(self.last_map().landmarks), n_landmarks)
         t += step
         self.check_alive(t, what='markers in a wrong frame')
-        # messages older than already processed: odometry and a marker frame
+        # messages older than already processed: odometry (dropped), a marker frame behind
+        # the last applied one but within max_marker_age (re-filtered: applied at its own
+        # stamp, its map comes) and one older than max_marker_age behind the odometry (dropped)
         old = t - 0.5
         bad_t.append(old)
         self.send_odom(old, 0.2, 0.1, wait=False)
+        self.send_frame(t - 0.2, [(16, np.array([1.0, 0.0]), np.array([0.02, 0.01]))])
         with self.lock:
             n_maps = len(self.maps)
-        self.send_frame(t - 0.2, [(16, np.array([1.0, 0.0]), np.array([0.02, 0.01]))], wait=False)
+        too_old = t - rospy.get_param(NODE + '/max_marker_age') - 0.3
+        self.send_frame(too_old, [(16, np.array([1.0, 0.0]), np.array([0.02, 0.01]))],
+                        wait=False)
         t += step
         self.check_alive(t, what='old messages')
         time.sleep(0.2)
         with self.lock:
-            self.assertEqual(len(self.maps), n_maps, 'an old marker frame was applied')
+            self.assertEqual(len(self.maps), n_maps, 'a frame older than max_marker_age was '
+                             'applied')
             bad = [s for s, _ in self.poses[n_poses:] if s in set(nsec(b) for b in bad_t)]
         self.assertEqual(bad, [], 'a pose was published for a dropped odometry message')
         with self.lock:

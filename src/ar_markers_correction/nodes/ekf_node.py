@@ -156,7 +156,7 @@ COUNTER_TEXT = {
 }
 #: Log line of each dropping status (``%s``: what was dropped).
 STATUS_TEXT = {
-    Status.STALE: 'dropped %s: older than what was already processed (refilter_late_frames off)',
+    Status.STALE: 'dropped %s: older than what was already processed',
     Status.NON_FINITE: 'dropped %s: non-finite values',
     Status.TOO_OLD: 'dropped %s: older than the kept history (max_marker_age behind the last '
                     'odometry, or before a reset / set pose)',
