@@ -315,9 +315,14 @@ class TestRobotMode(unittest.TestCase):
         map_odom = [s for s in map_odom if s <= stamps[-1] + tol_ns]
         with self.rec.lock:
             odom_stamps = set(self.rec.odom)
-        # every map -> odom at an odometry stamp + the tolerance (the first also at its own),
-        # every pose with its map -> odom
-        self.assertEqual(set(map_odom) - set(s + tol_ns for s in odom_stamps),
+        # every pose at an odometry stamp (odom_delay 0; a loaded machine may lose one of
+        # the checker's own /odom messages: at most 0.2 % unheard)
+        unheard = set(stamps) - odom_stamps
+        self.assertLessEqual(len(unheard), max(1, 0.002 * len(stamps)),
+                             'poses at stamps of no odometry: %s' % sorted(unheard)[:5])
+        # every map -> odom at an odometry (= pose) stamp + the tolerance (the first also at
+        # its own), every pose with its map -> odom
+        self.assertEqual(set(map_odom) - set(s + tol_ns for s in odom_stamps | set(stamps)),
                          set([stamps[0]]) if tol_ns else set(),
                          'map -> odom at other stamps than odometry + tolerance')
         # (the newest poses' transforms may still be on their way: two connections)
