@@ -120,3 +120,40 @@ def test_estimate_noise_writes_the_ekf_yaml_and_brings_the_increment_nees_to_3(
         ekf = yaml.safe_load(f)['ekf']
     assert ekf['integrator_noise'] == 'velocity' and len(ekf['twist_sigma_linear']) == 3
     assert ekf['twist_sigma_linear'][1] == 0.0 and min(ekf['twist_sigma_constant']) > 0.0
+
+
+def test_estimate_noise_writes_the_sighting_noise_into_a_config_run_offline_reads(
+        in_bag, tmp_path, capsys):
+    import yaml
+    from ar_markers_correction.calibration.sighting_fit import robust_std
+    from ar_markers_correction.core.calibration_model import poly2
+    from ar_markers_correction.tools import estimate_noise
+    out = str(tmp_path / 'derived.yaml')
+    assert estimate_noise.main([in_bag, '--config', CONFIG, '--out', out]) == 0
+    text = capsys.readouterr().out
+    factor = dict((line.split()[0], float(line.split()[-1])) for line in text.splitlines()
+                  if line.startswith('  along') or line.startswith('  across'))
+    with open(out) as f:
+        derived = yaml.safe_load(f)
+    cfg = mrclam.load_config(CONFIG)
+    assert derived['max_range'] == cfg['max_range'] and derived['mount'] == cfg['mount']
+    assert derived['ekf']['odom_delay'] == cfg['ekf']['odom_delay']
+    # independently: the range errors of the sightings at 3-4 m (camera at the robot's
+    # origin: range = |(x', z')|), against the truth pose interpolated at each stamp
+    evs, truth = mrclam_bag.bag_events(in_bag)
+    err = []
+    for e in evs:
+        if e[0] != 'frame' or not truth['t'][0] <= e[1] <= truth['t'][-1]:
+            continue
+        p = [np.interp(e[1], truth['t'], truth['pose'][:, k]) for k in (0, 1)]
+        for i, x, _, z in e[2]:
+            r = np.hypot(x, z)
+            if i in truth['landmarks'] and 3.0 <= z < 4.0:
+                err.append(r - np.hypot(truth['landmarks'][i][0] - p[0],
+                                        truth['landmarks'][i][1] - p[1]))
+    sigma = poly2(derived['calibration']['polyZ_dev'], 3.5)
+    assert len(err) > 50 and factor['along'] > 1.5       # correlated errors: inflated
+    assert sigma / factor['along'] == pytest.approx(robust_std(err), rel=0.3)
+    assert min(poly2(derived['calibration']['polyX_dev'], [0.0, 1.0, 2.0])) > 0.0
+    # the derived config is a runner config: run_offline --config takes it
+    assert run_offline.main([in_bag, str(tmp_path / 'o.bag'), '--config', out]) == 0

@@ -2,13 +2,15 @@
 
 ROS-free.  The errors of each sighting of a
 :class:`~ar_markers_correction.datasets.mrclam.Conversion` against the landmark seen from the
-Vicon pose (:func:`sighting_errors`), their robust spread (:func:`robust_std`,
-:func:`binned_robust_std`), and the ``polyX_dev`` / ``polyZ_dev`` of ``config/mrclam.yaml``
-fitted from them (:func:`fit_sensor_model`, ``mrclam_to_bag --fit-sensor-model``).
+Vicon pose (:func:`sighting_errors`), their robust spread
+(:func:`calibration.sighting_fit.binned_robust_std`), and the ``polyX_dev`` /
+``polyZ_dev`` of ``config/mrclam.yaml`` fitted from them (:func:`fit_sensor_model`,
+``mrclam_to_bag --fit-sensor-model``).
 """
 import numpy as np
 
 from ar_markers_correction.calibration.fit import fit_poly2
+from ar_markers_correction.calibration.sighting_fit import binned_robust_std
 from ar_markers_correction.datasets.mrclam import interpolate_truth, range_bearing_to_optical
 from ar_markers_correction.filters.angles import wrap_angle
 
@@ -44,37 +46,15 @@ def sighting_errors(conv, time_offset=0.0):
     return dict((k, np.asarray(v)[ok]) for k, v in out.items())
 
 
-def robust_std(e):
-    """1.4826 × the median absolute deviation from the median (a std robust to outliers)."""
-    e = np.asarray(e, dtype=float)
-    if e.size == 0:
-        return float('nan')
-    return float(1.4826 * np.median(np.abs(e - np.median(e))))
-
-
-def binned_robust_std(v, e, edges, min_count=20):
-    """Robust std of ``e`` in bins of ``v``: ``(bin centres (median v), std, count)``, bins
-    with fewer than ``min_count`` samples left out."""
-    v = np.asarray(v, dtype=float)
-    e = np.asarray(e, dtype=float)
-    centres, stds, counts = [], [], []
-    for a, b in zip(edges[:-1], edges[1:]):
-        sel = (v >= a) & (v < b)
-        if np.sum(sel) >= min_count:
-            centres.append(float(np.median(v[sel])))
-            stds.append(robust_std(e[sel]))
-            counts.append(int(np.sum(sel)))
-    return np.array(centres), np.array(stds), np.array(counts)
-
-
 def fit_sensor_model(convs, edges_x=None, edges_z=None, min_count=50):
     """Deviation model of the MRCLAM camera fitted to the sightings against the Vicon truth.
 
     Per sighting, the error along the line of sight (range − true range) and across it
     (range × wrapped bearing error, ≈ the lateral error). Their robust std
-    (:func:`robust_std`) per bin of the measured ``|z'|`` (along) and ``|x'|`` (across) is
-    fitted with :func:`calibration.fit.fit_poly2`: ``polyZ_dev`` (σ along the ray, to be read
-    with ``measurement_cov_frame: ray``) and ``polyX_dev`` (σ across it).
+    (:func:`calibration.sighting_fit.robust_std`) per bin of the measured ``|z'|`` (along)
+    and ``|x'|`` (across) is fitted with :func:`calibration.fit.fit_poly2`: ``polyZ_dev``
+    (σ along the ray, to be read with ``measurement_cov_frame: ray``) and ``polyX_dev``
+    (σ across it).
 
     Parameters
     ----------

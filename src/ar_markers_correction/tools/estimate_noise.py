@@ -1,23 +1,35 @@
-"""``estimate_noise``: the odometry noise of a recorded run with a ground truth, as EKF YAML.
+"""``estimate_noise``: the odometry and sighting noise of a recorded run with a ground truth,
+as the runner config the EKF reads.
 
     estimate_noise RUN.bag [RUN2.bag ...] [--config config/mrclam.yaml] [--window 1.0]
                    [--out noise.yaml] [--ekf-nees]
 
 RUN.bag has our topics (``/odom``; markers on ``/ar_detector/ar_markers``) and the truth on
 ``/ground_truth/odom`` (nav_msgs/Odometry: motion capture, or poses surveyed against a marker
-map); ``scripts/mrclam_to_bag`` writes such bags. The odometry is cut into windows of
-``--window`` s; the true increment of each window (in its start frame) against the
-odometry's as the EKF integrates it (the config's ``ekf`` options: hold, delay, scale) gives
-the residuals, and the maximum-likelihood ``twist_sigma_linear`` / ``twist_sigma_constant`` of
-the ``integrator_noise: velocity`` model (:mod:`calibration.noise_fit`). Printed: the
-estimate beside the config's values, the increment NEES (3 dof, ideal 3; per axis, ideal 1)
-with each, and with ``--ekf-nees`` the EKF's pose NEES over each run (the whole pipeline,
-the config's sensor model) with each. Several bags (runs of one robot) are pooled.
-``--out`` writes the ``ekf`` overrides to paste into the config (or pass as ``ekf_params``).
+map) and ``/ground_truth/markers`` (the surveyed marker map); ``scripts/mrclam_to_bag``
+writes such bags. Several bags (runs of one robot, or robots with one camera model) are
+pooled.
 
-The sighting noise (the camera's σ along / across the line of sight) comes from the same
-kind of data by ``scripts/fit_calibration`` (a surveyed marker) or, for MRCLAM,
-``scripts/mrclam_to_bag --fit-sensor-model``.
+* **Odometry**: cut into windows of ``--window`` s; the true increment of each window (in
+  its start frame) against the odometry's as the EKF integrates it (the config's ``ekf``
+  options: hold, delay, scale) gives the residuals, and the maximum-likelihood
+  ``twist_sigma_linear`` / ``twist_sigma_constant`` of the ``integrator_noise: velocity``
+  model (:mod:`calibration.noise_fit`). Printed: the estimate beside the config's values and
+  the increment NEES (3 dof, ideal 3; per axis, ideal 1) with each.
+* **Sightings** (when every run has ``/ground_truth/markers``): each marker sighting,
+  bias-corrected with the config's ``calibration`` and gated by its ``accepted_ids`` /
+  ``max_range``, against the landmark seen from the true pose through the config's
+  ``mount``; the robust shape of the errors along / across the line of sight, their
+  maximum-likelihood scale, and the information inflation of their correlation in time
+  give ``polyZ_dev`` / ``polyX_dev`` (σ along / across the ray, ``measurement_cov_frame:
+  ray``; :mod:`calibration.sighting_fit` explains).
+
+With ``--ekf-nees`` the EKF's pose NEES over each run (the whole pipeline) with the config
+and with the estimate. ``--out`` writes the runner config with the estimates in (the
+``--config`` file's settings otherwise unchanged, the report as comments): what
+``run_offline --config``, ``bench/mrclam --config`` and ``mrclam.load_config`` read; for the
+live nodes its ``ekf`` section is ``ekf_params`` and its ``calibration`` section the
+``calibration_file`` (``mrclam.export_config``).
 """
 import argparse
 import sys
@@ -25,12 +37,11 @@ import sys
 import numpy as np
 import yaml
 
-from ar_markers_correction.calibration import noise_fit
+from ar_markers_correction.calibration import noise_fit, sighting_fit
+from ar_markers_correction.core.calibration_model import CalibrationModel
 from ar_markers_correction.core.pipeline import merge_params
+from ar_markers_correction.core.pipeline_runner import mount_transform
 from ar_markers_correction.datasets import mrclam, mrclam_motion
-
-KEYS = ('integrator_noise', 'twist_sigma_linear', 'twist_sigma_constant',
-        'twist_noise_averaging')
 
 
 def build_parser():
@@ -42,7 +53,7 @@ def build_parser():
     ap.add_argument('--window', type=float, default=1.0, help='s per window (default 1.0)')
     ap.add_argument('--max-gap', type=float, default=0.2,
                     help='s, windows with a longer truth gap are left out (default 0.2)')
-    ap.add_argument('--out', help='write the estimated ekf overrides (YAML) here')
+    ap.add_argument('--out', help='write the runner config with the estimates (YAML) here')
     ap.add_argument('--ekf-nees', action='store_true',
                     help='also run the EKF with both and report its pose NEES')
     return ap
@@ -71,9 +82,9 @@ def residuals(params, odom, truth, window, max_gap):
     return keys, ok, r, S, pieces
 
 
-def _ekf_nees(cfg, ekf, evs, truth):
+def _ekf_nees(cfg, evs, truth):
+    """Median and mean pose NEES of the EKF over one run with the runner config ``cfg``."""
     args = mrclam.runner_args(cfg) if cfg else {'noise': False}
-    args['ekf_params'] = ekf
     res = mrclam.run_events(evs, **args)
     t = np.asarray(res['t'])
     inside = (t >= truth['t'][0]) & (t <= truth['t'][-1])
@@ -87,7 +98,92 @@ def _ekf_nees(cfg, ekf, evs, truth):
     return float(np.median(n)), float(np.mean(n))
 
 
+def _odometry_part(args, before, runs, lines):
+    """The odometry fit over the pooled ``runs`` (appends to ``lines``); the estimated ekf
+    options."""
+    r = np.concatenate([run[5][run[4]] for run in runs])
+    S = np.concatenate([run[6][run[4]] for run in runs])
+    tau = float(before['twist_noise_averaging'])
+    lin, const = noise_fit.fit_odometry_noise(r, S, tau)
+    lines += ['%s: %d windows of %.2f s (%d left out: truth gaps)'
+              % (' '.join(args.bags), len(r), args.window,
+                 sum(int((~run[4]).sum()) for run in runs)),
+              '                      config            estimated']
+    after = {'twist_sigma_linear': lin, 'twist_sigma_constant': const}
+    for name in ('twist_sigma_linear', 'twist_sigma_constant'):
+        lines.append('%-21s %-17s %s' % (name, np.round(before[name], 4).tolist(),
+                                         np.round(after[name], 4).tolist()))
+    for label, p in (('config', before), ('estimated', merge_params(dict(before, **after)))):
+        cov = np.concatenate([mrclam_motion.preintegrate(run[7], run[3], p)[1][run[4]]
+                              for run in runs])
+        n = noise_fit.increment_nees(r, cov)
+        lines.append('increment NEES, %-9s mean %.2f, median %.2f (ideal 3, 2.37); per axis '
+                     'x %.2f, y %.2f, yaw %.2f (ideal 1)'
+                     % ((label, float(np.mean(n)), float(np.median(n)))
+                        + tuple(noise_fit.axis_nees(r, cov).tolist())))
+    return after
+
+
+def _sightings(cfg, runs, max_gap):
+    """The sightings of every run against its truth, pooled (:mod:`calibration.sighting_fit`);
+    None when a run has no surveyed map (``/ground_truth/markers``)."""
+    if any(not run[2].get('landmarks') for run in runs):
+        return None
+    cal = CalibrationModel.from_dict(cfg['calibration']) if cfg else \
+        CalibrationModel.thesis_default()
+    mount = mount_transform(cfg.get('mount') if cfg else None)
+    ids = [int(i) for i in cfg['accepted_ids']] if cfg else None
+    parts = []
+    for k, run in enumerate(runs):
+        frames = [(e[1], e[2]) for e in run[1] if e[0] == 'frame']
+        sg = sighting_fit.sightings_against_truth(
+            frames, run[2], cal, mount, ids, float(cfg['max_range']) if cfg else None, max_gap)
+        sg['group'] = sg['id'] + 1000 * k
+        parts.append(sg)
+    return dict((key, np.concatenate([p[key] for p in parts])) for key in parts[0])
+
+
+def _sighting_part(cfg, runs, max_gap, lines):
+    """The sighting fit (appends to ``lines``); the estimated deviation polynomials or None."""
+    sg = _sightings(cfg, runs, max_gap)
+    if sg is None:
+        lines.append('sightings: a run has no /ground_truth/markers (surveyed map): the '
+                     'sighting noise is not estimated')
+        return None
+    along, across = sighting_fit.ray_errors(np.column_stack([sg['x'], sg['z']]),
+                                            np.column_stack([sg['x_true'], sg['z_true']]))
+    fit = sighting_fit.fit_sighting_noise(sg['x'], sg['z'], along, across, sg['t'],
+                                          sg['group'])
+    old = cfg['calibration'] if cfg else CalibrationModel.thesis_default().to_dict()
+    lines.append('sightings: %d against the truth (%d landmarks)'
+                 % (fit['n'], len(np.unique(sg['id']))))
+    for axis, key, of in (('along', 'polyZ_dev', "|z'|"), ('across', 'polyX_dev', "|x'|")):
+        f = fit[axis]
+        lines.append('  %-6s robust shape %s (of %s); ML scale s2 %.2f (%d outliers); '
+                     'correlation kappa %.1f (lags < %.1f s) -> factor %.2f'
+                     % (axis, np.round(f['shape'], 5).tolist(), of, f['scale2'], f['outliers'],
+                        f['kappa'], f['lag'], f['factor']))
+        lines.append('  %-9s config %s  estimated %s' % (
+            key, np.round(old[key], 5).tolist(), np.round(fit[key], 5).tolist()))
+    return {'polyX_dev': fit['polyX_dev'], 'polyZ_dev': fit['polyZ_dev']}
+
+
+def estimated_config(cfg, ekf_after, cal_after):
+    """The runner config with the estimates in: a copy of ``cfg`` (or a bare one) whose
+    ``ekf`` holds the odometry estimate and whose ``calibration`` the deviation estimate."""
+    out = dict(cfg) if cfg else {}
+    out['ekf'] = dict(out.get('ekf', {}), **ekf_after)
+    if cal_after is not None:
+        base = cfg['calibration'] if cfg else CalibrationModel.thesis_default().to_dict()
+        out['calibration'] = dict(base, **cal_after)
+        out['calibration']['description'] = (
+            '%s; polyX_dev / polyZ_dev (sigma across / along the ray) estimated by '
+            'estimate_noise' % str(base.get('description', 'calibration')).split(';')[0])
+    return out
+
+
 def report(args):
+    """The report's text and the estimated runner config (see the module docstring)."""
     cfg = mrclam.load_config(args.config) if args.config else None
     ekf = dict(cfg['ekf']) if cfg else {}
     ekf['integrator_noise'] = 'velocity'
@@ -97,34 +193,18 @@ def report(args):
         evs, truth, odom = _load(path)
         runs.append((path, evs, truth) + residuals(before, odom, truth, args.window,
                                                    args.max_gap))
-    r = np.concatenate([run[5][run[4]] for run in runs])
-    S = np.concatenate([run[6][run[4]] for run in runs])
-    tau = float(before['twist_noise_averaging'])
-    lin, const = noise_fit.fit_odometry_noise(r, S, tau)
-    after = dict(ekf, twist_sigma_linear=lin, twist_sigma_constant=const)
-    lines = ['%s: %d windows of %.2f s (%d left out: truth gaps)'
-             % (' '.join(args.bags), len(r), args.window,
-                sum(int((~run[4]).sum()) for run in runs)),
-             '                      config            estimated']
-    for name in ('twist_sigma_linear', 'twist_sigma_constant'):
-        lines.append('%-21s %-17s %s' % (name, np.round(before[name], 4).tolist(),
-                                         np.round(after[name], 4).tolist()))
-    nees = {}
-    for label, p in (('config', before), ('estimated', merge_params(after))):
-        cov = np.concatenate([mrclam_motion.preintegrate(run[7], run[3], p)[1][run[4]]
-                              for run in runs])
-        n = noise_fit.increment_nees(r, cov)
-        nees[label] = (float(np.mean(n)), float(np.median(n)),
-                       noise_fit.axis_nees(r, cov).tolist())
-    for label, (mean, med, axes) in nees.items():
-        lines.append('increment NEES, %-9s mean %.2f, median %.2f (ideal 3, 2.37); per axis '
-                     'x %.2f, y %.2f, yaw %.2f (ideal 1)' % ((label, mean, med) + tuple(axes)))
+    lines = []
+    odo = _odometry_part(args, before, runs, lines)
+    odo.update(integrator_noise='velocity',
+               twist_noise_averaging=float(before['twist_noise_averaging']))
+    cal = _sighting_part(cfg, runs, args.max_gap, lines)
+    est = estimated_config(cfg, odo, cal)
     for path, evs, truth in ([run[:3] for run in runs] if args.ekf_nees else []):
-        for label, p in (('config', ekf), ('estimated', after)):
-            med, mean = _ekf_nees(cfg, p, evs, truth)
+        for label, c in (('config', cfg), ('estimated', est)):
+            med, mean = _ekf_nees(c, evs, truth)
             lines.append('EKF pose NEES, %-9s median %.2f, mean %.2f (ideal 2.37, 3): %s'
                          % (label, med, mean, path))
-    return '\n'.join(lines), dict((k, after[k]) for k in KEYS if k in after)
+    return '\n'.join(lines), est
 
 
 def main(argv=None):
@@ -137,10 +217,9 @@ def main(argv=None):
         return 2
     print(text)
     if args.out:
-        overrides['twist_noise_averaging'] = float(merge_params(overrides)['twist_noise_averaging'])
         with open(args.out, 'w') as f:
             f.write('# estimate_noise %s\n' % ' '.join(sys.argv[1:] if argv is None else argv))
             f.write(''.join('# %s\n' % line for line in text.splitlines()))
-            yaml.safe_dump({'ekf': overrides}, f, default_flow_style=None)
+            yaml.safe_dump(overrides, f, default_flow_style=None, sort_keys=False)
         print('written: %s' % args.out)
     return 0
