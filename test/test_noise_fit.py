@@ -80,3 +80,27 @@ def test_windows_across_a_truth_gap_are_left_out():
     assert ok.tolist() == [False, False, False]
     t = np.arange(0.0, 3.01, 0.1)
     assert noise_fit.good_windows(t, np.array([0.0, 1.0, 2.0, 3.0]), 0.5).tolist() == [True] * 3
+
+
+def test_window_inflation_of_correlated_residuals_is_the_ar1_closed_form():
+    rng = np.random.RandomState(12)
+    runs, n, phi = 40, 300, 0.6
+    S = np.tile(np.array([1.0, 0.2, 0.05]), (runs * n, 3, 1))      # 1 s windows, |v| 0.2
+    lin, const = [0.3, 0.0, 0.2], [0.02, 0.01, 0.03]
+    sd = np.sqrt(np.array([(lin[k] * 0.2 + const[k]) ** 2 for k in range(3)]))
+    r, t, g = [], [], []
+    for k in range(runs):
+        e = np.empty((n, 3))
+        e[0] = rng.normal(size=3)
+        for i in range(1, n):                  # forward AR(1), sideways and heading white
+            e[i] = [phi * e[i - 1, 0] + math.sqrt(1 - phi * phi) * rng.normal(),
+                    rng.normal(), rng.normal()]
+        r.append(e * sd)
+        t.append(np.arange(n, dtype=float))
+        g.append(np.full(n, k))
+    kappa, lag = noise_fit.window_inflation(np.concatenate(r), S, 1.0, lin, const,
+                                            np.concatenate(t), np.concatenate(g), 1.0)
+    # rho(k) = 0.6^k: below 0.05 from k = 6 on (bins [4, 8) average ~0.06, [8, 16) ~0.003)
+    expected = 1.0 + 2.0 * sum((1.0 - j / float(n)) * phi ** j for j in range(1, 8))
+    assert kappa[0] == pytest.approx(expected, rel=0.1) and kappa[0] > 3.0
+    assert kappa[1] == pytest.approx(1.0, abs=0.1) and kappa[2] == pytest.approx(1.0, abs=0.1)

@@ -116,6 +116,8 @@ def test_estimate_noise_writes_the_ekf_yaml_and_brings_the_increment_nees_to_3(
                  for line in text.splitlines() if line.startswith('increment NEES'))
     assert abs(means['estimated'] - 3.0) < abs(means['config'] - 3.0)
     assert 2.0 < means['estimated'] < 4.0
+    # what is written is the ML sigma x sqrt(kappa >= 1): one window's NEES no larger
+    assert means['written'] <= means['estimated'] + 1e-9
     with open(out) as f:
         ekf = yaml.safe_load(f)['ekf']
     assert ekf['integrator_noise'] == 'velocity' and len(ekf['twist_sigma_linear']) == 3

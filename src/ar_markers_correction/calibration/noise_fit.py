@@ -148,3 +148,28 @@ def odometry_pieces(t, v, w, params):
     d = float(params['odom_delay'])
     k = slice(None, -1) if params['odom_twist_hold'] == 'next' else slice(1, None)
     return t[:-1] + d, t[1:] + d, sv * v[k], sw * w[k]
+
+
+def window_inflation(residuals, sums, tau, lin, const, t, group, window):
+    """The correlation inflation of the window residuals, per axis (3,) each: ``(κ, L)``.
+
+    The residuals normalised by the fitted model (``ε = r / sqrt(V(a, b))``, |ε| above
+    :data:`calibration.sighting_fit.OUTLIER` left out) are correlated from window to window
+    when the odometry's error is not white (a speed scale that drifts over a straight
+    stretch): the EKF, integrating the windows as independent, then understates the error of
+    a longer stretch by ``κ = 1 + 2 Σ ρ`` (:func:`calibration.sighting_fit.correlation_factor`,
+    pairs of windows of one run (``group``) at start times ``t``, lag bins doubling from half
+    a ``window``). The model's σ times ``sqrt(κ)`` keeps the variance of the summed increments
+    right at the price of overstating one window's.
+    """
+    from ar_markers_correction.calibration.sighting_fit import OUTLIER, correlation_factor
+    edges = np.concatenate([[0.0], window * 2.0 ** np.arange(-1, 11)])
+    kappa, lag = np.ones(3), np.zeros(3)
+    for axis in range(3):
+        a, b, S = lin[axis], const[axis], sums[:, axis]
+        V = tau * (a * a * S[:, 2] + 2.0 * a * b * S[:, 1] + b * b * S[:, 0])
+        eps = residuals[:, axis] / np.sqrt(np.maximum(V, 1e-300))
+        keep = np.abs(eps) <= OUTLIER
+        kappa[axis], lag[axis] = correlation_factor(np.asarray(t)[keep],
+                                                    np.asarray(group)[keep], eps[keep], edges)
+    return kappa, lag

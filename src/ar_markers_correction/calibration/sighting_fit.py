@@ -22,9 +22,9 @@ positions (a surveyed map) every sighting has an error along and across its ray
    from the pairs of sightings of the same landmark in the same run,
    ``κ = 1 + 2 Σ_{pairs, |Δt| < L} ε_i ε_j / Σ ε_i²`` (:func:`correlation_factor`), summed
    over the lags where the errors are still correlated: ``L`` is the first lag bin (doubling
-   widths from 0.1 s, :data:`LAG_EDGES`) whose autocorrelation ``ρ`` (mean ``ε_i ε_j`` over
-   its pairs / mean ``ε²``) is below :data:`RHO_FLOOR` (0.05), beyond which the sum only
-   adds noise.
+   widths from 0.1 s, :data:`LAG_EDGES`) from which the autocorrelation ``ρ`` (mean
+   ``ε_i ε_j`` over its pairs / mean ``ε²``) stays below :data:`RHO_FLOOR` (0.05) for two
+   bins, beyond which the sum only adds noise.
 
 The σ the EKF should use so that a track of sightings carries the information it really
 has is then ``σ_shape · sqrt(s² κ)``: the deviation polynomials are the shape's times that
@@ -133,14 +133,15 @@ def lag_autocorrelation(t, group, eps, edges=LAG_EDGES):
 
 def correlation_factor(t, group, eps, edges=LAG_EDGES, rho_floor=RHO_FLOOR):
     """``(κ, L)``: the variance inflation of a group's summed information and the lag (s)
-    where its sum stopped (the lower edge of the first bin with ``ρ < rho_floor`` or no
-    pairs; the last edge if none). See the module docstring."""
+    where its sum stopped: the lower edge of the first bin from which ``ρ`` stays below
+    ``rho_floor`` for two bins with pairs (one estimate below it among larger ones is
+    noise); the last edge if none. Bins without pairs are skipped. See the module
+    docstring."""
     rho, _, sums = lag_autocorrelation(t, group, eps, edges)
+    held = [j for j in range(len(rho)) if np.isfinite(rho[j])]     # bins with pairs
     stop = len(rho)
-    for j, r in enumerate(rho):
-        if j == 0 and not np.isfinite(r):
-            continue               # the first bin (lags below 0.1 s) may hold no pairs
-        if not np.isfinite(r) or r < rho_floor:
+    for n, j in enumerate(held):
+        if rho[j] < rho_floor and (n + 1 == len(held) or rho[held[n + 1]] < rho_floor):
             stop = j
             break
     kappa = 1.0 + 2.0 * float(np.sum(sums[:stop])) / float(np.sum(np.asarray(eps) ** 2))

@@ -103,17 +103,26 @@ def _odometry_part(args, before, runs, lines):
     options."""
     r = np.concatenate([run[5][run[4]] for run in runs])
     S = np.concatenate([run[6][run[4]] for run in runs])
+    t = np.concatenate([run[3][:-1][run[4]] for run in runs])
+    group = np.concatenate([np.full(int(run[4].sum()), k) for k, run in enumerate(runs)])
     tau = float(before['twist_noise_averaging'])
     lin, const = noise_fit.fit_odometry_noise(r, S, tau)
+    kappa, lag = noise_fit.window_inflation(r, S, tau, lin, const, t, group, args.window)
+    f = np.sqrt(kappa)
     lines += ['%s: %d windows of %.2f s (%d left out: truth gaps)'
               % (' '.join(args.bags), len(r), args.window,
                  sum(int((~run[4]).sum()) for run in runs)),
-              '                      config            estimated']
-    after = {'twist_sigma_linear': lin, 'twist_sigma_constant': const}
+              'window correlation kappa x %.1f, y %.1f, yaw %.1f (lags < %s s): the ML sigmas '
+              'x sqrt(kappa) are written' % (tuple(kappa) + (np.round(lag, 1).tolist(),)),
+              '                      config            ML (white)        written']
+    ml = {'twist_sigma_linear': lin, 'twist_sigma_constant': const}
+    after = dict((k, [float(x) for x in np.asarray(v) * f]) for k, v in ml.items())
     for name in ('twist_sigma_linear', 'twist_sigma_constant'):
-        lines.append('%-21s %-17s %s' % (name, np.round(before[name], 4).tolist(),
-                                         np.round(after[name], 4).tolist()))
-    for label, p in (('config', before), ('estimated', merge_params(dict(before, **after)))):
+        lines.append('%-21s %-17s %-17s %s' % (name, np.round(before[name], 4).tolist(),
+                                               np.round(ml[name], 4).tolist(),
+                                               np.round(after[name], 4).tolist()))
+    for label, p in (('config', before), ('estimated', merge_params(dict(before, **ml))),
+                     ('written', merge_params(dict(before, **after)))):
         cov = np.concatenate([mrclam_motion.preintegrate(run[7], run[3], p)[1][run[4]]
                               for run in runs])
         n = noise_fit.increment_nees(r, cov)
