@@ -10,33 +10,32 @@
 #   calibration and ekf sections each as a flat YAML file.
 
 # Camera model: no bias surface (identity; the sightings come as range/bearing, converted
-# exactly), and the deviation model fitted to the data themselves (all five robots of
-# Dataset 7, 16067 sightings, each against the Vicon pose interpolated at its stamp:
-# `mrclam_to_bag --fit-sensor-model`, mrclam_sensor.fit_sensor_model): fit_poly2 on the
-# robust std (1.4826 MAD) per bin of
-#   across the line of sight, r * (bearing error), binned by |x'| (0.25 m bins):
-#     fit [0.0012488, -0.0009456, 0.0298963] -- flat, 0.029-0.037 m (~0.01 rad at 3 m);
-#   along it, the range error, binned by |z'| (0.5 m bins):
-#     fit [-0.0032830, 0.0380033, 0.0421916] -- 0.09 m at 1.3 m to 0.21 m at 5.7 m.
+# exactly); the deviation model DERIVED FROM THE DATA by scripts/estimate_noise on all five
+# robots of Dataset 7 (16,029 sightings against the Vicon pose and the surveyed landmarks;
+# calibration/sighting_fit.py), reproducible with (README, "Noise from data"):
+#   scripts/estimate_noise r1.bag r2.bag r3.bag r4.bag r5.bag --config config/mrclam.yaml --out o.yaml
+# (the fit does not depend on the deviation / twist sigmas it replaces: a fixed point):
+#   along the line of sight (polyZ_dev, of |z'|): robust shape [-0.00478, 0.05237, 0.0115]
+#     (0.06 m at 1 m, 0.13 m at 3 m), ML scale s2 1.71 (heavier tails than a Gaussian), the
+#     errors of one landmark correlated over ~50 s of its sightings: information inflation
+#     kappa 21.0 -> sigma = shape x sqrt(1.71 x 21.0) = shape x 6.00;
+#   across it (polyX_dev, of |x'|): shape [0.00109, 0.00115, 0.02859], s2 1.86, kappa 27.3
+#     -> x 7.12.
 # The EKF reads polyZ_dev as the sigma ALONG the ray and polyX_dev ACROSS it
-# (ekf measurement_cov_frame: ray). Both are inflated: x 2 across, x 4 along. The errors of one
-# landmark are correlated over its consecutive sightings (the range error's median moves by
-# +-0.1-0.2 m between landmarks and ranges, README: per-landmark offsets of 0.3-0.4 m on robot
-# 4), so independent Gaussian sightings at the robust std make every estimator overconfident;
-# the factors were chosen by a sweep of along x2-x6 and across x1-x3 on all five robots (EKF
-# aligned ATE, mean over robots 0.209 at x2/x1, 0.166 at x4/x2, flat beyond); the batch
-# smoother of bench/mrclam improves from the same inflation.
+# (ekf measurement_cov_frame: ray). A white-noise filter fed correlated sightings at their
+# one-sighting sigma is overconfident (the errors of a landmark do not average out); at
+# sqrt(kappa) x that sigma a track of sightings carries the information it really has. (Until
+# 2026-12-15 this file held the robust fit x4 along, x2 across, chosen by an ATE sweep.)
 # run_offline --config config/mrclam.yaml reads this file too: no odomNoise.
 noise: false
 
 calibration:
-  description: MRCLAM Dataset 7 barcode camera (range/bearing), no bias; sigma along the line of
-    sight (polyZ_dev, of |z'|) = 4 x the robust fit, across it (polyX_dev, of |x'|) = 2 x the
-    robust fit (config/mrclam.yaml explains).
+  description: MRCLAM Dataset 7 barcode camera (range/bearing), no bias; polyX_dev / polyZ_dev
+    (sigma across / along the ray) estimated by estimate_noise (config/mrclam.yaml explains).
   polyX: [0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
   polyZ: [0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-  polyX_dev: [0.0024977, -0.0018911, 0.0597925]
-  polyZ_dev: [-0.0131319, 0.1520131, 0.1687663]
+  polyX_dev: [0.007783507547503033, 0.008218915113069615, 0.2036403804092061]
+  polyZ_dev: [-0.028641527463196904, 0.31404915471152034, 0.06896605752051273]
   sigma_y: 0.01
   sigma_floor: 0.001
 
@@ -63,13 +62,16 @@ ekf:
   max_marker_age: 0.5          # s: the frames now wait up to odom_delay for their odometry
   # The commands are not noisy in themselves: the velocity filter passes them through.
   velocity_R: [1.0e-6, 1.0e-6, 1.0e-6]
-  # Odometry noise (README): sigma_v = 0.5 |v| + 0.01 m/s, sigma_w = 0.05 |w| + 0.04 rad/s as
-  # white noise averaged over 1 s; sideways 0.01 m/s (the Create cannot move sideways: slip).
-  # Conservative on the distance (increment NEES ~0.1-0.3 along x) and about right on the
-  # heading (heavy-tailed: bursts at command changes).
+  # Odometry noise DERIVED FROM THE DATA (scripts/estimate_noise, the same run as the
+  # calibration above; calibration/noise_fit.py): sigma = linear x [|v|, |v|, |w|] + constant,
+  # white noise averaged over 1 s. The maximum likelihood over 4430 windows of 1 s
+  # (linear [0.1465, 0, 0.1668], constant [0.0026, 0.0023, 0.0087]: increment NEES 2.41,
+  # ideal 3), times sqrt(kappa) of the windows' correlation (x 7.0, sideways 60.2, heading 3.1:
+  # a speed error persists over a straight stretch), so that a stretch of windows has its
+  # true variance. (Until 2026-12-15: the dataset README's 0.5 |v| + 0.01, 0.05 |w| + 0.04.)
   integrator_noise: velocity
-  twist_sigma_linear: [0.5, 0.0, 0.05]
-  twist_sigma_constant: [0.01, 0.01, 0.04]
+  twist_sigma_linear: [0.3885865347404495, 0.0, 0.2935950512884809]
+  twist_sigma_constant: [0.006844174608584259, 0.018055116964961204, 0.015241457829492993]
   twist_noise_averaging: 1.0
   # Range along the line of sight, bearing across it (see calibration above).
   measurement_cov_frame: ray
