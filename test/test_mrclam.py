@@ -158,10 +158,16 @@ def test_config_matches_the_data():
     args = mrclam.runner_args(cfg)
     runner = PipelineRunner(**args)             # the sections are valid
     assert args['noise'] is False and runner.noisy is None
-    # σ along the ray grows with the range, across it stays ~6 cm
+    # σ along the ray grows with the range; both are the one-sighting robust spread of the
+    # data (here robot 3's, whole run) inflated for the correlation of a landmark's errors
+    # (estimate_noise: x 6.0 along, x 7.1 across on the five robots)
     dev = runner.corrector.model.deviation
     assert dev(0.0, 2.0)[2] < dev(0.0, 6.0)[2]
-    assert 0.04 < dev(1.0, 3.0)[0] < 0.08
+    one = mrclam_sensor.fit_sensor_model([mrclam.convert(DATA, 3)])
+    for z in (1.0, 3.0, 5.0):
+        assert 3.0 < dev(0.0, z)[2] / np.polyval(one['polyZ_dev'], z) < 12.0
+    for x in (0.2, 1.0, 2.0):
+        assert 3.0 < dev(x, 3.0)[0] / np.polyval(one['polyX_dev'], x) < 12.0
 
 
 def test_fit_sensor_model_recovers_known_sigmas():
