@@ -59,8 +59,8 @@ textbook augmentation, inherited.
 import numpy as np
 
 from .angles import wrap_angle
-from .ekf import NON_FINITE, _all_finite, _as_square, _as_vector, _quiet, _symmetrize
-from .slam import LANDMARK_DIM, ROBOT_DIM, TurtlebotEkfSlam, apply_symmetric_lowrank
+from .ekf import NON_FINITE, _all_finite, _as_square, _as_vector, _symmetrize
+from .slam import LANDMARK_DIM, ROBOT_DIM, TurtlebotEkfSlam
 
 #: Index of the heading in the state and in the error ``xi``.
 YAW = 2
@@ -217,40 +217,9 @@ class InvariantEkfSlam(TurtlebotEkfSlam):
     def update_batch(self, ys, Rs, ss):
         """Update with several landmarks seen in one frame, in one call: each measurement
         linearised, gated and applied at the state the previous one left (the same result
-        as :meth:`update` per measurement, to rounding); ``O(n^2)`` per frame.
-
-        Parameters
-        ----------
-        ys : sequence of array_like, each shape (2,)
-        Rs : sequence of array_like, each shape (2, 2)
-        ss : sequence of int
-            Landmark indices (0-based), all validated before any change.
-
-        Returns
-        -------
-        list of GateDecision
-            One per measurement, in order.
-        """
-        ys, Rs, ss = list(ys), list(Rs), list(ss)
-        if not len(ys) == len(Rs) == len(ss):
-            raise ValueError('update_batch: ys, Rs and ss must have the same length, '
-                             'got %d, %d, %d' % (len(ys), len(Rs), len(ss)))
-        offsets = [self._landmark_offset(s) for s in ss]
-        ys = [_as_vector(y, 'y', LANDMARK_DIM) for y in ys]
-        Rs = [_as_square(R, 'R', LANDMARK_DIM) for R in Rs]
-        x, n = self.x.copy(), self.x.shape[0]
-        G, H = np.zeros((n, 0)), np.zeros((n, 0))
-        decisions = []
-        for y, R, j in zip(ys, Rs, offsets):
-            with _quiet():
-                decision, step = self._batch_step(x, None, G, H, self.P, y, R, j)
-            if step is not None:
-                x, _, G, H = step
-            decisions.append(self._record(decision))
-        if G.shape[1]:
-            self.x = x
-            apply_symmetric_lowrank(self.P, G, H)
-        return decisions
+        as :meth:`update` per measurement, to rounding); ``O(n^2)`` per frame. Parameters
+        and result: those of :meth:`TurtlebotEkfSlam.update_batch`."""
+        return self._run_batch(ys, Rs, ss, None)
 
     # ----------------------------------------------------------- dense filter
     def prediction_dense(self, inc_t=0.0, u=None, Q=None):

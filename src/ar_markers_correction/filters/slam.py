@@ -468,6 +468,25 @@ class TurtlebotEkfSlam(ExtendedKalmanFilter):
         list of GateDecision
             One per measurement, in order.
         """
+        return self._run_batch(ys, Rs, ss, np.diagonal(self.P).copy())
+
+    def _run_batch(self, ys, Rs, ss, diag):
+        """The loop of :meth:`update_batch`: the inputs checked (all before any change), each
+        measurement given to :meth:`_batch_step` at the state the previous one left, the
+        low-rank covariance change applied to ``P`` at the end.
+
+        Parameters
+        ----------
+        ys, Rs, ss
+            As :meth:`update_batch`'s.
+        diag : ndarray, shape (n,) or None
+            The diagonal of ``P`` for :meth:`_batch_step`, which returns its next value;
+            None for a step that does not track it.
+
+        Returns
+        -------
+        list of GateDecision
+        """
         ys, Rs, ss = list(ys), list(Rs), list(ss)
         if not len(ys) == len(Rs) == len(ss):
             raise ValueError('update_batch: ys, Rs and ss must have the same length, '
@@ -478,7 +497,6 @@ class TurtlebotEkfSlam(ExtendedKalmanFilter):
 
         P0 = self.P
         x = self.x.copy()
-        diag = np.diagonal(P0).copy()
         n = x.shape[0]
         G = np.zeros((n, 0))
         H = np.zeros((n, 0))

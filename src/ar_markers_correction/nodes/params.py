@@ -14,6 +14,36 @@ from ar_markers_correction.vision.aruco_api import (CORNER_REFINEMENTS,
                                                     DEFAULT_MIN_MARKER_DISTANCE_RATE,
                                                     DEFAULT_MIN_MARKER_PERIMETER_RATE)
 
+
+def monitoring_options(rates=(), stamped='a message'):
+    """The input-monitoring options of a node, then its ``latency_window``.
+
+    Parameters
+    ----------
+    rates : sequence of (name, default, doc)
+        The node's lowest input rates (Hz, 0 = off; group ``input monitoring``), first.
+    stamped : str
+        What the node receives, as ``max_clock_lead``'s doc names it ("a message").
+
+    Returns
+    -------
+    list of Option
+        ``rates``, ``max_clock_lead``, ``max_stamp_delay``, ``latency_window``.
+    """
+    own = [option(name, default, doc, group='input monitoring') for name, default, doc in rates]
+    return own + [
+        option('max_clock_lead', 5.0,
+               's, %s stamped further ahead of the wall clock is refused (not with sim time)'
+               % stamped, group='input monitoring'),
+        option('max_stamp_delay', 2.0,
+               's, /diagnostics reports stamps further behind the clock (not refused)',
+               group='input monitoring'),
+        option('latency_window', 500,
+               'the last N messages of the latency statistics on /diagnostics (stamp to output)',
+               group='latency'),
+    ]
+
+
 EKF_NODE = OptionTable('turtlebotEKF node', [
     option('map_frame', 'map', 'frame of the estimate (REP 105 map)', group='frames'),
     option('base_frame', 'base_link', 'robot frame; the corrected markers must be in it',
@@ -39,38 +69,17 @@ EKF_NODE = OptionTable('turtlebotEKF node', [
            group='smoothing'),
     option('smoother_key_spacing', 1.0, 's, longest interval between two key poses of the smoother',
            group='smoothing'),
-    option('odom_rate_min', 10.0, 'Hz, /diagnostics warns when odom arrives slower (0 = off)',
-           group='input monitoring'),
-    option('markers_rate_min', 0.0,
-           'Hz, ... when correctedPosition arrives slower (0 = off: no marker in view is normal)',
-           group='input monitoring'),
-    option('max_clock_lead', 5.0,
-           's, a message stamped further ahead of the wall clock is refused (not with sim time)',
-           group='input monitoring'),
-    option('max_stamp_delay', 2.0,
-           's, /diagnostics reports stamps further behind the clock (not refused)',
-           group='input monitoring'),
-    option('latency_window', 500,
-           'the last N messages of the latency statistics on /diagnostics (stamp to output)',
-           group='latency'),
-])
+] + monitoring_options([('odom_rate_min', 10.0,
+                         'Hz, /diagnostics warns when odom arrives slower (0 = off)'),
+                        ('markers_rate_min', 0.0, 'Hz, ... when correctedPosition arrives '
+                         'slower (0 = off: no marker in view is normal)')]))
 
 #: The node's own options (frames); the injector's are ``core.odom_noise.OPTIONS``.
 ODOM_NOISE_NODE = OptionTable('odomNoise node', [
     option('frame_id', 'odom_noise', 'frame of /odomNoise', group='frames'),
     option('child_frame_id', 'base_link', 'child frame of /odomNoise', group='frames'),
-    option('odom_rate_min', 10.0, 'Hz, /diagnostics warns when /odom arrives slower (0 = off)',
-           group='input monitoring'),
-    option('max_clock_lead', 5.0,
-           's, a message stamped further ahead of the wall clock is refused (not with sim time)',
-           group='input monitoring'),
-    option('max_stamp_delay', 2.0,
-           's, /diagnostics reports stamps further behind the clock (not refused)',
-           group='input monitoring'),
-    option('latency_window', 500,
-           'the last N messages of the latency statistics on /diagnostics (stamp to output)',
-           group='latency'),
-])
+] + monitoring_options([('odom_rate_min', 10.0,
+                         'Hz, /diagnostics warns when /odom arrives slower (0 = off)')]))
 
 CORRECTOR = OptionTable('corrector', [
     option('accepted_ids', list(DEFAULT_ACCEPTED_IDS),
@@ -95,19 +104,8 @@ CORRECTOR = OptionTable('corrector', [
     option('max_markers_per_frame', 100,
            'markers of one MarkerArray corrected at most; the rest are cut and counted',
            group='plausibility'),
-    option('markers_rate_min', 0.0,
-           'Hz, /diagnostics warns when the detections arrive slower (0 = off)',
-           group='input monitoring'),
-    option('max_clock_lead', 5.0,
-           's, a message stamped further ahead of the wall clock is refused (not with sim time)',
-           group='input monitoring'),
-    option('max_stamp_delay', 2.0,
-           's, /diagnostics reports stamps further behind the clock (not refused)',
-           group='input monitoring'),
-    option('latency_window', 500,
-           'the last N messages of the latency statistics on /diagnostics (stamp to output)',
-           group='latency'),
-])
+] + monitoring_options([('markers_rate_min', 0.0,
+                         'Hz, /diagnostics warns when the detections arrive slower (0 = off)')]))
 
 DETECTOR = OptionTable('detector', [
     option('dictionary', DEFAULT_DICTIONARY, "ArUco dictionary (the thesis': OpenCV id 16)",
@@ -140,16 +138,7 @@ DETECTOR = OptionTable('detector', [
     option('poll_period', 1.0, 's, wall clock, between two subscriber-count checks',
            group='detector'),
     option('error_period', 5.0, 's between two error messages of one kind', group='detector'),
-    option('max_clock_lead', 5.0,
-           's, an image stamped further ahead of the wall clock is refused (not with sim time)',
-           group='input monitoring'),
-    option('max_stamp_delay', 2.0,
-           's, /diagnostics reports stamps further behind the clock (not refused)',
-           group='input monitoring'),
-    option('latency_window', 500,
-           'the last N messages of the latency statistics on /diagnostics (stamp to output)',
-           group='latency'),
-])
+] + monitoring_options(stamped='an image'))
 
 #: simulator_node.py
 SIMULATOR = OptionTable('simulator', [
