@@ -269,6 +269,31 @@ def test_nees_marks_non_positive_definite_covariances():
     assert s['n'] == 1 and s['n_invalid'] == 2
 
 
+def test_monte_carlo_nees_is_the_stamp_by_stamp_mean_against_its_band():
+    rng = np.random.RandomState(7)
+    runs = [rng.chisquare(3, size=k) for k in (500, 480, 510, 490)]      # cut to 480 stamps
+    runs[1][10] = 40.0                                                    # one stamp far out
+    s = consistency.monte_carlo_nees(runs, 3)
+    mean = np.array([sum(r[i] for r in runs) / 4.0 for i in range(480)])
+    lo, hi = chi2_threshold(0.025, 12) / 4.0, chi2_threshold(0.975, 12) / 4.0
+    assert s['n'] == 4 and s['stamps'] == 480
+    assert np.allclose(s['mean'], mean, rtol=1e-12)
+    assert s['band'] == [pytest.approx(lo), pytest.approx(hi)]
+    assert s['average'] == pytest.approx(np.sum(mean) / 480.0)
+    inside = sum(1 for m in mean if lo <= m <= hi) / 480.0
+    assert s['inside'] == pytest.approx(inside) and 0.85 < inside < 1.0 and mean[10] > hi
+    assert s['final'] == mean[-1] and s['largest'] == pytest.approx(max(mean))
+    over = consistency.monte_carlo_nees([4.0 * r for r in runs], 3)        # overconfident x4
+    assert over['inside'] < 0.2 and over['average'] > hi
+
+
+def test_monte_carlo_nees_refuses_no_run():
+    with pytest.raises(ValueError):
+        consistency.monte_carlo_nees([], 3)
+    with pytest.raises(ValueError):
+        consistency.monte_carlo_nees([np.ones(3), np.ones(0)], 3)
+
+
 # -- full trajectory report ------------------------------------------------------------------
 
 def test_evaluate_trajectory_on_offset_stamps():

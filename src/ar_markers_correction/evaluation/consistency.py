@@ -92,3 +92,42 @@ def nees_summary(values, dof, probability=0.95):
             'sample_band': [s_lo, s_hi],
             'fraction_in_sample_band': (float(np.mean((ok >= s_lo) & (ok <= s_hi)))
                                         if ok.size else nan)}
+
+
+def monte_carlo_nees(runs, dof, probability=0.95):
+    """The stamp-by-stamp mean NEES of ``N`` independent runs against its band.
+
+    Parameters
+    ----------
+    runs : sequence of array_like, each shape (K_i,)
+        The NEES at each stamp of each run, the stamps the same in every run up to the
+        shortest run's length ``K``: the runs are cut to ``K`` stamps.  A NaN NEES makes its
+        stamp's mean NaN: outside the band, and ``average`` and ``largest`` NaN.
+    dof : int
+        Degrees of freedom of one NEES value.
+    probability : float
+        Of the band, :func:`nees_band` ``(N, dof, probability)``.
+
+    Returns
+    -------
+    dict
+        ``n`` (runs), ``stamps`` (``K``), ``mean`` (ndarray (K,): the N-run mean at each
+        stamp), ``band`` ([lo, hi]), ``average`` (the time average of ``mean``), ``inside``
+        (the fraction of the stamps whose ``mean`` is inside the band), ``final``
+        (``mean[-1]``) and ``largest`` (its largest value).
+
+    Raises
+    ------
+    ValueError
+        No run, or a run without a stamp.
+    """
+    runs = [np.asarray(r, dtype=float).reshape(-1) for r in runs]
+    if not runs or min(r.size for r in runs) == 0:
+        raise ValueError('monte_carlo_nees needs at least one run with at least one stamp, '
+                         'got %d runs' % len(runs))
+    k = min(r.size for r in runs)
+    mean = np.mean([r[:k] for r in runs], axis=0)
+    lo, hi = nees_band(len(runs), dof, probability)
+    return {'n': len(runs), 'stamps': int(k), 'mean': mean, 'band': [lo, hi],
+            'average': float(np.mean(mean)), 'inside': float(np.mean((mean >= lo) & (mean <= hi))),
+            'final': float(mean[-1]), 'largest': float(np.max(mean))}
