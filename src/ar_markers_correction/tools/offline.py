@@ -30,13 +30,17 @@ left zero) and ``/turtlebotEKF/map_smoothed`` (LandmarkArray), so that ``scripts
 --estimate-topic /turtlebotEKF/pose_smoothed --map-topic /turtlebotEKF/map_smoothed``
 scores the smoothed run like the filter's.
 """
+import struct
+
+import genpy
+import genpy.dynamic
 import numpy as np
-import rosbag
 import rospy
 
 from ar_markers_correction.core.outcomes import Status
 from ar_markers_correction.core.pipeline_runner import PipelineRunner
 from ar_markers_correction.core.transforms import planar_covariance_6x6, quaternion_to_yaw
+from ar_markers_correction.tools import bag_format
 from nav_msgs.msg import Odometry
 
 from ar_markers_correction.nodes.messages import (map_msg, noisy_odometry_bytes, points_msg,
@@ -47,72 +51,110 @@ from ar_markers_correction.nodes.messages import (map_msg, noisy_odometry_bytes,
 TRUTH_PREFIX = '/ground_truth/'
 
 
+#: nav_msgs/Odometry, whose fields :func:`_odometry_fields` reads from the bytes.
+ODOMETRY_MD5 = 'cd5e73d190d741a2f92e81eda573aca7'
+_U32 = struct.Struct('<L')
+_STAMP = struct.Struct('<LL')
+_POSE = struct.Struct('<2d8x4d')            # position x, y (z skipped), orientation x y z w
+_TWIST = struct.Struct('<d32xd')            # linear x, angular z
+
+
+class OdomInput(object):
+    """What the runner takes of one odometry message: ``stamp`` (a ``genpy.Time``), ``v``,
+    ``w`` (twist linear x, angular z), ``pose`` ``(x, y, yaw)``, and ``raw``, the input's
+    record ``(type, bytes, md5sum, class)`` copied to the output."""
+
+    __slots__ = ('stamp', 'v', 'w', 'pose', 'raw')
+
+    def __init__(self, stamp, v, w, pose, raw):
+        self.stamp, self.v, self.w, self.pose, self.raw = stamp, v, w, pose, raw
+
+    @classmethod
+    def of_message(cls, msg, raw):
+        """From a deserialized nav_msgs/Odometry."""
+        q = msg.pose.pose.orientation
+        return cls(msg.header.stamp, msg.twist.twist.linear.x, msg.twist.twist.angular.z,
+                   (msg.pose.pose.position.x, msg.pose.pose.position.y,
+                    quaternion_to_yaw((q.x, q.y, q.z, q.w))), raw)
+
+
+def _odometry_fields(data, raw):
+    """An :class:`OdomInput` read from the serialized nav_msgs/Odometry ``data`` (the
+    fields genpy's ``deserialize`` would give)."""
+    secs, nsecs = _STAMP.unpack_from(data, 4)
+    pos = 12 + 4 + _U32.unpack_from(data, 12)[0]          # after header.frame_id
+    pos += 4 + _U32.unpack_from(data, pos)[0]             # after child_frame_id
+    x, y, qx, qy, qz, qw = _POSE.unpack_from(data, pos)
+    v, w = _TWIST.unpack_from(data, pos + 344)
+    return OdomInput(genpy.Time(secs, nsecs), v, w,
+                     (x, y, quaternion_to_yaw((qx, qy, qz, qw))), raw)
+
+
+def _item(items, topic, msg, t, odom_topic, markers_topic):
+    """Append the sorting item of one input message (see :func:`_input_messages`)."""
+    if topic == markers_topic:
+        if not msg.markers:
+            return
+        stamp, order = msg.markers[0].header.stamp, 1
+    elif topic == odom_topic:
+        stamp, order = msg.stamp, 0
+    else:
+        stamp, order = t, -1
+    items.append((stamp.to_sec(), order, len(items), topic, msg))
+
+
+_CLASSES = {}
+
+
+def message_class(conn):
+    """The message class of a :class:`bag_format.Connection` as ``rosbag`` makes it (generated
+    from the bag's definition; cached by md5sum)."""
+    cls = _CLASSES.get(conn.md5sum)
+    if cls is None:
+        cls = _CLASSES[conn.md5sum] = genpy.dynamic.generate_dynamic(
+            conn.type, conn.definition)[conn.type]
+    return cls
+
+
 def _input_messages(bag_path, odom_topic, markers_topic, truth_topics):
     """Input messages sorted by stamp; at equal stamps odometry goes first (as live).
 
-    Items ``(stamp s, order, index, topic, message, raw)``; ``raw`` is the bag's record of an
-    odometry message (``(type, bytes, md5sum, position, class)``), copied to the output as it
-    is, None for the other topics.
+    Items ``(stamp s, order, index, topic, message)``: an odometry message as an
+    :class:`OdomInput`, the others deserialized. The bag is read by :mod:`bag_format`
+    (odometry fields straight from the bytes) when it can, else by rosbag.
     """
+    topics = set([odom_topic, markers_topic] + list(truth_topics))
+    bag = bag_format.read_bag(bag_path)
+    if bag is None:
+        return _input_messages_rosbag(bag_path, odom_topic, markers_topic, topics)
     items = []
-    with rosbag.Bag(bag_path) as bag:
-        topics = [odom_topic, markers_topic] + list(truth_topics)
-        for topic, rec, t in bag.read_messages(topics, raw=True):
-            msg = rec[4]()
-            msg.deserialize(rec[1])
-            raw = None
-            if topic == markers_topic:
-                if not msg.markers:
-                    continue
-                stamp, order = msg.markers[0].header.stamp, 1
-            elif topic == odom_topic:
-                stamp, order, raw = msg.header.stamp, 0, rec
-            else:
-                stamp, order = t, -1
-            items.append((stamp.to_sec(), order, len(items), topic, msg, raw))
+    for conn, data, secs, nsecs in bag_format.read_records(bag, topics):
+        cls = message_class(conn)
+        if conn.topic == odom_topic and conn.md5sum == ODOMETRY_MD5:
+            msg = _odometry_fields(data, (conn.type, data, conn.md5sum, cls))
+        else:
+            msg = cls()
+            msg.deserialize(data)
+            if conn.topic == odom_topic:
+                msg = OdomInput.of_message(msg, (conn.type, data, conn.md5sum, cls))
+        _item(items, conn.topic, msg, genpy.Time(secs, nsecs), odom_topic, markers_topic)
     items.sort(key=lambda it: it[:3])
     return items
 
 
-class _BagTime(rospy.Time):
-    """A ``rospy.Time`` that compares with another in one step.
-
-    ``rosbag.Bag.write`` inserts every message's time into its sorted index, ~log2(n)
-    comparisons per message, and genpy's comparison of two times is several Python calls:
-    for the output bag's times this is most of the writer's cost.
-    """
-
-    __slots__ = ('_ns',)
-
-    def __init__(self, secs=0, nsecs=0):
-        rospy.Time.__init__(self, secs, nsecs)
-        self._ns = self.secs * 1000000000 + self.nsecs
-
-    def __lt__(self, other):
-        ns = getattr(other, '_ns', None)
-        return self._ns < ns if ns is not None else rospy.Time.__lt__(self, other)
-
-    def __le__(self, other):
-        ns = getattr(other, '_ns', None)
-        return self._ns <= ns if ns is not None else rospy.Time.__le__(self, other)
-
-    def __gt__(self, other):
-        ns = getattr(other, '_ns', None)
-        return self._ns > ns if ns is not None else rospy.Time.__gt__(self, other)
-
-    def __ge__(self, other):
-        ns = getattr(other, '_ns', None)
-        return self._ns >= ns if ns is not None else rospy.Time.__ge__(self, other)
-
-    __hash__ = rospy.Time.__hash__
-
-    @classmethod
-    def of(cls, t):
-        """The same time as the (canonical) ``genpy.Time`` ``t``, built without its checks."""
-        b = cls.__new__(cls)
-        b.secs, b.nsecs = t.secs, t.nsecs
-        b._ns = t.secs * 1000000000 + t.nsecs
-        return b
+def _input_messages_rosbag(bag_path, odom_topic, markers_topic, topics):
+    """:func:`_input_messages` read by rosbag (compressed, encrypted or unindexed bags)."""
+    import rosbag
+    items = []
+    with rosbag.Bag(bag_path) as bag:
+        for topic, rec, t in bag.read_messages(list(topics), raw=True):
+            msg = rec[4]()
+            msg.deserialize(rec[1])
+            if topic == odom_topic:
+                msg = OdomInput.of_message(msg, (rec[0], rec[1], rec[2], rec[4]))
+            _item(items, topic, msg, t, odom_topic, markers_topic)
+    items.sort(key=lambda it: it[:3])
+    return items
 
 
 def _raw(msg_class, data):
@@ -138,15 +180,12 @@ class _Replay(object):
 
     def write(self, topic, msg, t, raw=False):
         if self.out:
-            self.out.write(topic, msg, _BagTime.of(t), raw=raw)
+            self.out.write(topic, msg, t, raw=raw)
 
-    def odom(self, stamp, msg, raw=None):
-        """One /odom message through odomNoise and the EKF; the outputs it causes."""
-        q = msg.pose.pose.orientation
-        noisy, result = self.runner.odom(
-            stamp, msg.twist.twist.linear.x, msg.twist.twist.angular.z,
-            (msg.pose.pose.position.x, msg.pose.pose.position.y,
-             quaternion_to_yaw((q.x, q.y, q.z, q.w))))
+    def odom(self, stamp, msg):
+        """One /odom message (an :class:`OdomInput`) through odomNoise and the EKF; the
+        outputs it causes."""
+        noisy, result = self.runner.odom(stamp, msg.v, msg.w, msg.pose)
         if noisy is None or not result.status.used:
             return
         ekf = self.runner.ekf
@@ -155,17 +194,14 @@ class _Replay(object):
         self.poses.append(pose)
         self.covs.append(cov)
         self.ekf_t.append(ekf.odom_time())
-        t = msg.header.stamp
+        t = msg.stamp
         pose_stamp = t + self.delay if self.delay else t
         self.stamps.append(pose_stamp)
         if self.out:
             applied = result.last_applied()
             if applied is not None:
                 self.map_at(applied, t)
-            if raw is not None:
-                self.write(self.odom_topic, raw, t, raw=True)
-            else:
-                self.write(self.odom_topic, msg, t)
+            self.write(self.odom_topic, msg.raw, t, raw=True)
             npose, ncov, v, w = noisy
             if self.runner.noisy is not None:    # no odomNoise node, no /odomNoise (as live)
                 self.write('/odomNoise', _raw(Odometry, noisy_odometry_bytes(
@@ -222,14 +258,27 @@ class _Replay(object):
         self.write('/turtlebotEKF/map_smoothed', smoothed_map_msg(last, 'map', run), last)
 
 
+def bag_topics(path):
+    """The topics of the bag ``path`` (with at least one message)."""
+    bag = bag_format.read_bag(path)
+    if bag is not None:
+        return sorted(set(c.topic for c in bag[1]))
+    import rosbag
+    with rosbag.Bag(path) as b:
+        return sorted(b.get_type_and_topic_info().topics)
+
+
 def run_bag(in_bag, out_bag=None, progress=None, odom_topic='/odom',
             markers_topic='/ar_detector/ar_markers', truth_topics=None,
-            smooth=False, smoother_key_spacing=1.0, map_period=0.5, **runner_args):
+            smooth=False, smoother_key_spacing=1.0, map_period=0.5, writer=None,
+            **runner_args):
     """Run the pipeline on ``in_bag``; write the outputs to ``out_bag`` when given.
 
     ``truth_topics``: the input topics copied to the output (default: every
     ``/ground_truth/*`` topic of the bag); ``map_period``: s of stamps between two map
-    messages of an unchanged landmark set (the module docstring).
+    messages of an unchanged landmark set (the module docstring); ``writer``: a callable
+    opening the output bag for writing (default :class:`bag_format.BagWriter`, which writes
+    what ``rosbag.Bag(path, 'w')`` would).
 
     ``runner_args`` go to :class:`pipeline_runner.PipelineRunner` (seed, ekf_params,
     noise_params, correction, calibration_file, accepted_ids, max_range, mount_args, noise).
@@ -245,21 +294,19 @@ def run_bag(in_bag, out_bag=None, progress=None, odom_topic='/odom',
     """
     runner = PipelineRunner(history=smooth, **runner_args)
     if truth_topics is None:
-        with rosbag.Bag(in_bag) as bag:
-            truth_topics = sorted(k for k in bag.get_type_and_topic_info().topics
-                                  if k.startswith(TRUTH_PREFIX))
+        truth_topics = [k for k in bag_topics(in_bag) if k.startswith(TRUTH_PREFIX)]
     truth_topics = set(truth_topics)
     items = _input_messages(in_bag, odom_topic, markers_topic, truth_topics)
-    out = rosbag.Bag(out_bag, 'w') if out_bag else None
+    out = (writer or bag_format.BagWriter)(out_bag) if out_bag else None
     replay = _Replay(runner, out, odom_topic, map_period)
     try:
-        for k, (stamp, _, _, topic, msg, raw) in enumerate(items):
+        for k, (stamp, _, _, topic, msg) in enumerate(items):
             if progress is not None and k % 500 == 0:
                 progress(k / float(max(1, len(items))))
             if topic in truth_topics:
                 replay.write(topic, msg, rospy.Time.from_sec(stamp))
             elif topic == odom_topic:
-                replay.odom(stamp, msg, raw)
+                replay.odom(stamp, msg)
             else:
                 replay.frame(stamp, msg)
         replay.finish()
