@@ -12,6 +12,7 @@ smooths", "Motion-model options").
 import numpy as np
 
 from ar_markers_correction.core.options import OptionTable, option
+from ar_markers_correction.filters.float_state import FloatState
 
 OPTIONS = OptionTable('motion model', [
     option('velocity_P0', 0.05, 'initial variance of the velocity filter, (m/s)² and (rad/s)²',
@@ -55,6 +56,7 @@ class TwistNoise(object):
 
     def __init__(self, params, velocity_filter):
         self.R = np.diag(params['velocity_R'])
+        self._R = tuple(self.R.ravel().tolist())
 
     def extra(self):
         """What the noise of a piece depends on besides the piece (recorded with it)."""
@@ -62,6 +64,11 @@ class TwistNoise(object):
 
     def Q(self, v, dt, extra):
         return self.R * (2.0 / dt) ** 2
+
+    def Q_floats(self, v, dt, extra, scale):
+        """``Q(v, dt, extra) * scale`` as 9 Python floats (row-major), the same numbers."""
+        k = (2.0 / dt) ** 2
+        return tuple((r * k) * scale for r in self._R)
 
 
 class ThesisNoise(object):
@@ -137,6 +144,7 @@ class MotionModel(object):
         self._integrator_cls = integrator_cls
         self.P0 = float(params['velocity_P0'])
         self.Q = np.diag(params['velocity_Q'])
+        self._Q = tuple(self.Q.ravel().tolist())     # for a FloatState filter
         self.R = np.diag(params['velocity_R'])
         self.integrator_P0 = float(params['integrator_P0'])
         self.Q_scale = float(params['integrator_Q_scale'])
@@ -165,13 +173,16 @@ class MotionModel(object):
         filter over ``min(dt, max_dt)`` and update it with ``twist``, calling
         ``integrate()`` (the piece up to the message) before or after the update as
         ``odom_twist_hold`` says."""
-        self.velocity.prediction(min(dt, self.max_dt), None, self.Q)
+        self.velocity.prediction(min(dt, self.max_dt), None,
+                                 self._Q if isinstance(self.velocity, FloatState) else self.Q)
         self._hold(self.velocity, twist, self.R, integrate)
 
     def piece(self, start, end):
         """The piece ``(start, end, filtered twist (3,), extra)`` to integrate now
         (``extra``: what its noise depends on besides the piece, for the history)."""
-        return (start, end, self.velocity.get_x(), self.noise.extra())
+        floats = getattr(self.velocity, 'floats', None)
+        v = floats()[0] if floats is not None else self.velocity.get_x()
+        return (start, end, v, self.noise.extra())
 
     def integrate_piece(self, integ, a, b, v, extra=None):
         """Integrate the twist ``v`` from ``a`` to ``b`` (s; at most ``max_dt`` of it) into
@@ -180,7 +191,15 @@ class MotionModel(object):
         dt = min(b - a, self.max_dt)
         if dt <= 0.0:
             return
-        integ.prediction(dt, v, self.noise.Q(v, dt, extra) * self.Q_scale)
+        fast = getattr(integ, 'prediction_floats', None)
+        if fast is None:
+            integ.prediction(dt, np.asarray(v, dtype=float),
+                             self.noise.Q(v, dt, extra) * self.Q_scale)
+            return
+        q = getattr(self.noise, 'Q_floats', None)
+        q = q(v, dt, extra, self.Q_scale) if q is not None else \
+            tuple((self.noise.Q(v, dt, extra) * self.Q_scale).ravel().tolist())
+        fast(dt, tuple(float(c) for c in v) if type(v) is not tuple else v, q)
 
     def new_integrator(self):
         """A fresh integrator (x = 0, P = integrator_P0 · I), the thesis' window reset."""
@@ -191,3 +210,11 @@ class MotionModel(object):
     def estimate(self):
         """Filtered twist ``[vx, vy, w]`` (3,) and its covariance (3, 3)."""
         return self.velocity.get_x(), self.velocity.get_P()
+
+    def estimate_floats(self):
+        """:meth:`estimate` as tuples of Python floats (3 and 9, row-major)."""
+        floats = getattr(self.velocity, 'floats', None)
+        if floats is not None:
+            return floats()
+        x, P = self.estimate()
+        return tuple(np.ravel(x).tolist()), tuple(np.ravel(P).tolist())

@@ -37,8 +37,7 @@ from ar_markers_correction.core.options import OptionTable, combine, option
 from ar_markers_correction.core.outcomes import FrameResult, OdomResult, Status
 from ar_markers_correction.core.smoother import SmoothedRun, solve as solve_smoothing
 from ar_markers_correction.core.smoother_problem import build_problem
-from ar_markers_correction.core.transforms import (se2_compose, se2_compose_jacobians,
-                                                   se2_transform_point)
+from ar_markers_correction.core.transforms import se2_compose_covariance, se2_transform_point
 
 SLAM_OPTIONS = OptionTable('EKF-SLAM', [
     option('initial_pose', [0.0, 0.0, 0.0], 'x (m), y (m), yaw (rad) of the start in the map frame',
@@ -539,12 +538,11 @@ class EkfSlamPipeline(object):
         if robot is None:
             return None
         x, P = robot
-        inc = self.timeline.integrator.get_x()
-        Pinc = self.timeline.integrator.get_P()
-        ja, jb = se2_compose_jacobians(x, inc)
-        pose = se2_compose(x, inc)
-        cov = ja.dot(P).dot(ja.T) + jb.dot(Pinc).dot(jb.T)
-        return pose, 0.5 * (cov + cov.T)
+        integ = self.timeline.integrator
+        floats = getattr(integ, 'floats', None)
+        pose, cov = se2_compose_covariance(
+            x, P, *(floats() if floats is not None else (integ.get_x(), integ.get_P())))
+        return np.array(pose), np.array(cov).reshape(3, 3)
 
     def _robot(self):
         """The filter's robot pose and covariance at its last step, or None (lost)."""

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 
+from ar_markers_correction.filters import mat3
 from ar_markers_correction.filters.angles import wrap_angle
 from ar_markers_correction.filters.gating import chi2_threshold
 
@@ -54,6 +55,29 @@ def se2_compose_jacobians(a, b):
                    [0.0, 0.0, 1.0]])
     jb = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     return ja, jb
+
+
+def se2_compose_covariance(a, Pa, b, Pb):
+    """``a ⊕ b`` of two independent uncertain SE(2) poses and its covariance ``J_a Pa J_aᵀ +
+    J_b Pb J_bᵀ`` (:func:`se2_compose_jacobians`, symmetrized), in Python floats.
+
+    ``a``, ``b``: 3 numbers; ``Pa``, ``Pb``: their covariances (3 x 3, or 9 row-major).
+    Returns ``(pose, cov)`` as tuples (3 and 9, row-major).
+    """
+    ax, ay, ath = [float(v) for v in a]
+    bx, by, bth = [float(v) for v in b]
+    c, s = math.cos(ath), math.sin(ath)
+    pose = (ax + c * bx - s * by, ay + s * bx + c * by, float(wrap_angle(ath + bth)))
+    ja = (1.0, 0.0, -s * bx - c * by, 0.0, 1.0, c * bx - s * by, 0.0, 0.0, 1.0)
+    jb = (c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
+    return pose, mat3.propagate(ja, _nine(Pa), jb, _nine(Pb))
+
+
+def _nine(m):
+    """A 3 x 3 matrix as 9 Python floats, row-major."""
+    if type(m) is tuple and len(m) == 9:
+        return m
+    return np.asarray(m, dtype=float).ravel().tolist()
 
 
 def se2_inverse(a):

@@ -32,7 +32,8 @@ import numpy as np
 
 from .angles import wrap_angle
 from .ekf import ExtendedKalmanFilter, PREDICTION_NON_FINITE, _as_square
-from .mat3 import add, sandwich, symmetrize
+from .float_state import FloatState
+from .mat3 import propagate
 
 STATE_DIM = 3
 #: The hooks :meth:`VelocityIntegrator.prediction` writes out.
@@ -44,7 +45,7 @@ _OWN_MODEL = {}
 DEFAULT_P0_SCALE = 0.001
 
 
-class VelocityIntegrator(ExtendedKalmanFilter):
+class VelocityIntegrator(FloatState, ExtendedKalmanFilter):
     """Class to integrate the Turtlebot velocities between two time steps.
 
     Parameters
@@ -66,6 +67,16 @@ class VelocityIntegrator(ExtendedKalmanFilter):
         self.x = np.zeros(STATE_DIM)
         self.P = np.copy(self.P0)
 
+    def _own_model(self):
+        """True while the model hooks are this class' (a subclass' own hooks take the
+        generic path of :class:`ExtendedKalmanFilter`)."""
+        cls = type(self)
+        own = _OWN_MODEL.get(cls)
+        if own is None:
+            own = _OWN_MODEL[cls] = all(getattr(cls, n) is getattr(VelocityIntegrator, n)
+                                        for n in _MODEL_HOOKS)
+        return own
+
     def prediction(self, inc_t=0.0, u=None, Q=None):
         """:meth:`ExtendedKalmanFilter.prediction` of this model in Python floats.
 
@@ -73,33 +84,35 @@ class VelocityIntegrator(ExtendedKalmanFilter):
         refusal, to rounding (3 x 3 products summed in order, not by BLAS); a subclass with
         its own model hooks takes the generic path.
         """
-        cls = type(self)
-        own = _OWN_MODEL.get(cls)
-        if own is None:
-            own = _OWN_MODEL[cls] = all(getattr(cls, n) is getattr(VelocityIntegrator, n)
-                                        for n in _MODEL_HOOKS)
-        if not own or self.x.shape != (STATE_DIM,):
+        if not self._own_model() or len(self.floats()[0]) != STATE_DIM:
             return ExtendedKalmanFilter.prediction(self, inc_t, u, Q)
+        if Q is None:
+            raise ValueError('prediction needs the process noise covariance Q')
+        return self.prediction_floats(inc_t, self._input(u).tolist(),
+                                      _as_square(Q, 'Q', STATE_DIM).ravel().tolist())
+
+    def prediction_floats(self, inc_t, u, Q):
+        """:meth:`prediction` with ``u`` (3 floats) and ``Q`` (9 floats, row-major) as
+        Python numbers (the pipeline's per-piece call); a subclass with its own model hooks
+        gets its :meth:`prediction` called with arrays."""
+        if not self._own_model():
+            return self.prediction(inc_t, np.array(u, dtype=float),
+                                   np.array(Q, dtype=float).reshape(STATE_DIM, STATE_DIM))
         t = float(inc_t)
         if t < 0.0:
             raise ValueError('inc_t must be >= 0 s, got %r' % t)
-        if Q is None:
-            raise ValueError('prediction needs the process noise covariance Q')
-        vx, vy, w = self._input(u).tolist()
-        Q = _as_square(Q, 'Q', STATE_DIM).ravel().tolist()
-        dx, dy, psi = self.x.tolist()
+        vx, vy, w = u
+        (dx, dy, psi), P = self.floats()
         c, s = math.cos(psi), math.sin(psi)
         ct, st, h = c * t, s * t, 0.5 * t
-        x_new = [dx + (ct * vx - st * vy), dy + (st * vx + ct * vy), wrap_angle(psi + t * w)]
+        x_new = (dx + (ct * vx - st * vy), dy + (st * vx + ct * vy), wrap_angle(psi + t * w))
         A = (1.0, 0.0, -t * (s * vx + c * vy), 0.0, 1.0, t * (c * vx - s * vy), 0.0, 0.0, 1.0)
         W = (ct * h, -st * h, 0.0, st * h, ct * h, 0.0, 0.0, 0.0, t * h)
-        P = self.P.ravel().tolist()
-        P_new = symmetrize(add(sandwich(A, P), sandwich(W, Q)))
+        P_new = propagate(A, P, W, Q)
         if not all(map(math.isfinite, x_new + P_new)):
             self.counts[PREDICTION_NON_FINITE] += 1
             return False
-        self.x = np.array(x_new)
-        self.P = np.array(P_new).reshape(STATE_DIM, STATE_DIM)
+        self.set_floats(x_new, P_new)
         return True
 
     @staticmethod

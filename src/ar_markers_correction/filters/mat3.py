@@ -24,8 +24,40 @@ def mul_t(a, b):
 
 
 def sandwich(a, m):
-    """``a m a^T``."""
-    return mul_t(mul(a, m), a)
+    """``a m a^T`` (row-major 9): the sums of ``mul_t(mul(a, m), a)``, written out."""
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = a
+    m0, m1, m2, m3, m4, m5, m6, m7, m8 = m
+    t0 = a0 * m0 + a1 * m3 + a2 * m6
+    t1 = a0 * m1 + a1 * m4 + a2 * m7
+    t2 = a0 * m2 + a1 * m5 + a2 * m8
+    t3 = a3 * m0 + a4 * m3 + a5 * m6
+    t4 = a3 * m1 + a4 * m4 + a5 * m7
+    t5 = a3 * m2 + a4 * m5 + a5 * m8
+    t6 = a6 * m0 + a7 * m3 + a8 * m6
+    t7 = a6 * m1 + a7 * m4 + a8 * m7
+    t8 = a6 * m2 + a7 * m5 + a8 * m8
+    return [t0 * a0 + t1 * a1 + t2 * a2,
+            t0 * a3 + t1 * a4 + t2 * a5,
+            t0 * a6 + t1 * a7 + t2 * a8,
+            t3 * a0 + t4 * a1 + t5 * a2,
+            t3 * a3 + t4 * a4 + t5 * a5,
+            t3 * a6 + t4 * a7 + t5 * a8,
+            t6 * a0 + t7 * a1 + t8 * a2,
+            t6 * a3 + t7 * a4 + t8 * a5,
+            t6 * a6 + t7 * a7 + t8 * a8]
+
+
+def propagate(a, p, b, q):
+    """``(S + S^T) / 2`` of ``S = a p a^T + b q b^T`` (row-major 9, a tuple): a filter's
+    covariance step (prediction ``A P A^T + W Q W^T``, Joseph update ``(I - K) P (I - K)^T
+    + K R K^T``); the numbers of ``symmetrize(add(sandwich(a, p), sandwich(b, q)))``."""
+    s0, s1, s2, s3, s4, s5, s6, s7, s8 = sandwich(a, p)
+    u0, u1, u2, u3, u4, u5, u6, u7, u8 = sandwich(b, q)
+    d0, d1, d2 = s0 + u0, s1 + u1, s2 + u2
+    d3, d4, d5 = s3 + u3, s4 + u4, s5 + u5
+    d6, d7, d8 = s6 + u6, s7 + u7, s8 + u8
+    e1, e2, e5 = 0.5 * (d1 + d3), 0.5 * (d2 + d6), 0.5 * (d5 + d7)
+    return (0.5 * (d0 + d0), e1, e2, e1, 0.5 * (d4 + d4), e5, e2, e5, 0.5 * (d8 + d8))
 
 
 def add(a, b):

@@ -17,9 +17,10 @@ import math
 import numpy as np
 
 from .ekf import (ACCEPTED, GATED, NON_FINITE, PREDICTION_NON_FINITE, ExtendedKalmanFilter,
-                  _all_finite, _as_square, _as_vector, _eye, _quiet, _symmetrize)
+                  _as_square, _as_vector, _eye)
+from .float_state import FloatState
 from .gating import GateDecision
-from .mat3 import IDENTITY, add, apply, mul, sandwich, symmetrize
+from .mat3 import IDENTITY, add, apply, mul, propagate, symmetrize
 
 STATE_DIM = 3
 #: The hooks :meth:`TurtlebotVelocityEkf.prediction` and ``update`` write out.
@@ -30,7 +31,7 @@ _MODEL_HOOKS = ('calculate_f', 'calculate_A', 'calculate_B', 'calculate_W', 'cal
 _OWN_MODEL = {}
 
 
-class TurtlebotVelocityEkf(ExtendedKalmanFilter):
+class TurtlebotVelocityEkf(FloatState, ExtendedKalmanFilter):
     """Class to estimate the Turtlebot linear and angular velocities.
 
     Parameters
@@ -64,6 +65,8 @@ class TurtlebotVelocityEkf(ExtendedKalmanFilter):
     def prediction(self, inc_t=0.0, u=None, Q=None):
         """:meth:`ExtendedKalmanFilter.prediction` with ``A = I``, ``W = t I`` written out:
         ``x`` unchanged, ``P <- P + t Q t`` (the generic products' numbers exactly)."""
+        if type(Q) is tuple:            # the pipeline's 9 floats, row-major
+            Q = np.array(Q, dtype=float).reshape(STATE_DIM, STATE_DIM)
         if not self._own_model():
             return ExtendedKalmanFilter.prediction(self, inc_t, u, Q)
         inc_t = float(inc_t)
@@ -71,14 +74,16 @@ class TurtlebotVelocityEkf(ExtendedKalmanFilter):
             raise ValueError('inc_t must be >= 0 s, got %r' % inc_t)
         if Q is None:
             raise ValueError('prediction needs the process noise covariance Q')
-        Q = _as_square(Q, 'Q', STATE_DIM)
-        with _quiet():
-            P_new = _symmetrize(self.P + (Q * inc_t) * inc_t)
-        if not _all_finite(P_new):
+        q = _as_square(Q, 'Q', STATE_DIM).ravel().tolist()
+        x, P = self.floats()
+        if len(x) != STATE_DIM:
+            return ExtendedKalmanFilter.prediction(self, inc_t, u, Q)
+        M = [p + (v * inc_t) * inc_t for p, v in zip(P, q)]
+        P_new = tuple(symmetrize(M))
+        if not all(map(math.isfinite, P_new)):
             self.counts[PREDICTION_NON_FINITE] += 1
             return False
-        self.x = self.x.copy()
-        self.P = P_new
+        self.set_floats(x, P_new)
         return True
 
     def update(self, y, R, s=None):
@@ -91,10 +96,10 @@ class TurtlebotVelocityEkf(ExtendedKalmanFilter):
         """
         if not self._own_model() or self.innovation_angle is not None:
             return ExtendedKalmanFilter.update(self, y, R, s)
-        y = _as_vector(y, 'y', STATE_DIM).tolist()
+        yl = _as_vector(y, 'y', STATE_DIM).tolist()
         r = _as_square(R, 'R', STATE_DIM).ravel().tolist()
-        x, P = self.x.tolist(), self.P.ravel().tolist()
-        z = [a - b for a, b in zip(y, x)]
+        x, P = self.floats()
+        z = [a - b for a, b in zip(yl, x)]
         Z = symmetrize(add(P, r))
         thr = self._threshold(STATE_DIM)
         if not all(map(math.isfinite, z + Z)):
@@ -110,13 +115,13 @@ class TurtlebotVelocityEkf(ExtendedKalmanFilter):
         if not accepted:
             return self._record(decision)
         K = mul(P, Zi)
-        x_new = self._wrap_state(np.array(add(x, apply(K, z))))
-        I_K = [a - k for a, k in zip(IDENTITY, K)]
-        P_new = symmetrize(add(sandwich(I_K, P), sandwich(K, r)))
-        if not all(map(math.isfinite, x_new.tolist() + P_new)):
+        x_new = add(x, apply(K, z))
+        if self.normalize_angle.any():
+            x_new = self._wrap_state(np.array(x_new)).tolist()
+        P_new = propagate([a - k for a, k in zip(IDENTITY, K)], P, K, r)
+        if not all(map(math.isfinite, x_new + list(P_new))):
             return self._record(decision._replace(accepted=False, reason=NON_FINITE))
-        self.x = x_new
-        self.P = np.array(P_new).reshape(STATE_DIM, STATE_DIM)
+        self.set_floats(tuple(x_new), P_new)
         return self._record(decision)
 
     def calculate_f(self, inc_t=0.0, u=None):
