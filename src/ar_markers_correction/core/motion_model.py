@@ -12,6 +12,7 @@ smooths", "Motion-model options").
 import numpy as np
 
 from ar_markers_correction.core.options import OptionTable, option
+from ar_markers_correction.core.rewind import clone
 from ar_markers_correction.filters.float_state import FloatState
 
 OPTIONS = OptionTable('motion model', [
@@ -154,6 +155,7 @@ class MotionModel(object):
         self.noise = INCREMENT_NOISE[params['integrator_noise']](params, lambda: self.velocity)
         self._hold = TWIST_HOLD[params['odom_twist_hold']]
         self.velocity = None
+        self._fresh = None            # the fresh integrator new_integrator copies
         self.reset()
 
     def reset(self):
@@ -202,10 +204,13 @@ class MotionModel(object):
         fast(dt, tuple(float(c) for c in v) if type(v) is not tuple else v, q)
 
     def new_integrator(self):
-        """A fresh integrator (x = 0, P = integrator_P0 · I), the thesis' window reset."""
-        integ = self._integrator_cls()
-        integ.P = np.eye(3) * self.integrator_P0
-        return integ
+        """A fresh integrator (x = 0, P = integrator_P0 · I), the thesis' window reset (a
+        copy of one made once: :func:`rewind.clone`)."""
+        if self._fresh is None:
+            integ = self._integrator_cls()
+            integ.P = np.eye(3) * self.integrator_P0
+            self._fresh = integ
+        return clone(self._fresh)
 
     def estimate(self):
         """Filtered twist ``[vx, vy, w]`` (3,) and its covariance (3, 3)."""

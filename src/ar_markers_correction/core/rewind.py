@@ -31,6 +31,7 @@ import numpy as np
 Entry = collections.namedtuple('Entry', ['stamp', 'markers', 'state'])
 
 _CONTAINERS = (list, dict, set, collections.deque)
+_CONTAINER_TYPES = frozenset(_CONTAINERS + (collections.Counter, collections.OrderedDict))
 
 
 def _one_level_types():
@@ -52,12 +53,15 @@ def clone(obj):
         return own()
     if type(obj) not in _one_level_types():
         return copy.deepcopy(obj)
-    out = copy.copy(obj)
-    for name, value in vars(obj).items():
-        if isinstance(value, np.ndarray):
-            setattr(out, name, value.copy())
-        elif isinstance(value, _CONTAINERS):
-            setattr(out, name, copy.copy(value))
+    state = dict(vars(obj))
+    for name, value in state.items():
+        kind = type(value)
+        if kind is np.ndarray:
+            state[name] = value.copy()
+        elif kind in _CONTAINER_TYPES or isinstance(value, _CONTAINERS):
+            state[name] = copy.copy(value)
+    out = object.__new__(type(obj))       # what copy.copy does for these classes, cheaper
+    out.__dict__.update(state)
     return out
 
 

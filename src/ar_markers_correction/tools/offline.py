@@ -30,6 +30,7 @@ left zero) and ``/turtlebotEKF/map_smoothed`` (LandmarkArray), so that ``scripts
 --estimate-topic /turtlebotEKF/pose_smoothed --map-topic /turtlebotEKF/map_smoothed``
 scores the smoothed run like the filter's.
 """
+import os
 import struct
 
 import genpy
@@ -91,7 +92,8 @@ def _odometry_fields(data, raw):
 
 
 def _item(items, topic, msg, t, odom_topic, markers_topic):
-    """Append the sorting item of one input message (see :func:`_input_messages`)."""
+    """Append the sorting item of one input message (see :func:`_input_messages`); ``t``:
+    its bag time (a ``genpy.Time`` or ``(secs, nsecs)``)."""
     if topic == markers_topic:
         if not msg.markers:
             return
@@ -99,11 +101,23 @@ def _item(items, topic, msg, t, odom_topic, markers_topic):
     elif topic == odom_topic:
         stamp, order = msg.stamp, 0
     else:
-        stamp, order = t, -1
+        stamp, order = t if isinstance(t, genpy.Time) else genpy.Time(*t), -1
     items.append((stamp.to_sec(), order, len(items), topic, msg))
 
 
 _CLASSES = {}
+_LAST_BAG = {}
+
+
+def _read_bag(path):
+    """:func:`bag_format.read_bag` of ``path``, kept for the next call on the same
+    unchanged file (the runner reads the input up to three times)."""
+    st = os.stat(path)
+    key = (os.path.abspath(path), st.st_mtime_ns, st.st_size)
+    if key not in _LAST_BAG:
+        _LAST_BAG.clear()
+        _LAST_BAG[key] = bag_format.read_bag(path)
+    return _LAST_BAG[key]
 
 
 def message_class(conn):
@@ -124,7 +138,7 @@ def _input_messages(bag_path, odom_topic, markers_topic, truth_topics):
     (odometry fields straight from the bytes) when it can, else by rosbag.
     """
     topics = set([odom_topic, markers_topic] + list(truth_topics))
-    bag = bag_format.read_bag(bag_path)
+    bag = _read_bag(bag_path)
     if bag is None:
         return _input_messages_rosbag(bag_path, odom_topic, markers_topic, topics)
     items = []
@@ -137,7 +151,7 @@ def _input_messages(bag_path, odom_topic, markers_topic, truth_topics):
             msg.deserialize(data)
             if conn.topic == odom_topic:
                 msg = OdomInput.of_message(msg, (conn.type, data, conn.md5sum, cls))
-        _item(items, conn.topic, msg, genpy.Time(secs, nsecs), odom_topic, markers_topic)
+        _item(items, conn.topic, msg, (secs, nsecs), odom_topic, markers_topic)
     items.sort(key=lambda it: it[:3])
     return items
 
@@ -258,9 +272,24 @@ class _Replay(object):
         self.write('/turtlebotEKF/map_smoothed', smoothed_map_msg(last, 'map', run), last)
 
 
+def read_topic(path, topic):
+    """The messages of ``topic`` in the bag ``path``, deserialized, in time order."""
+    bag = _read_bag(path)
+    if bag is None:
+        import rosbag
+        with rosbag.Bag(path) as b:
+            return [m for _, m, _ in b.read_messages([topic])]
+    out = []
+    for conn, data, _, _ in bag_format.read_records(bag, set([topic])):
+        msg = message_class(conn)()
+        msg.deserialize(data)
+        out.append(msg)
+    return out
+
+
 def bag_topics(path):
     """The topics of the bag ``path`` (with at least one message)."""
-    bag = bag_format.read_bag(path)
+    bag = _read_bag(path)
     if bag is not None:
         return sorted(set(c.topic for c in bag[1]))
     import rosbag
@@ -297,6 +326,7 @@ def run_bag(in_bag, out_bag=None, progress=None, odom_topic='/odom',
         truth_topics = [k for k in bag_topics(in_bag) if k.startswith(TRUTH_PREFIX)]
     truth_topics = set(truth_topics)
     items = _input_messages(in_bag, odom_topic, markers_topic, truth_topics)
+    _LAST_BAG.clear()
     out = (writer or bag_format.BagWriter)(out_bag) if out_bag else None
     replay = _Replay(runner, out, odom_topic, map_period)
     try:

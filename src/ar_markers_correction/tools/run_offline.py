@@ -45,7 +45,7 @@ import yaml
 
 from ar_markers_correction.core.pipeline_runner import DEFAULT_ACCEPTED_IDS
 from ar_markers_correction.datasets.bundled import world_settings
-from ar_markers_correction.tools.offline import run_bag
+from ar_markers_correction.tools.offline import read_topic, run_bag
 from ar_markers_correction.tools.replay import progress_bar
 
 
@@ -132,12 +132,10 @@ def settings(args):
 def warn_dropped_markers(bag_path, ids, topic='/ground_truth/markers'):
     """Warn (stderr) when the bag's true markers have ids outside ``ids`` (None: the
     corrector's defaults); returns those ids."""
-    import rosbag
     accepted = set(DEFAULT_ACCEPTED_IDS if ids is None else ids)
     true_ids = set()
-    with rosbag.Bag(bag_path) as bag:
-        for _, msg, _ in bag.read_messages([topic]):
-            true_ids.update(int(getattr(m, 'id', -1)) for m in getattr(msg, 'markers', []))
+    for msg in read_topic(bag_path, topic):
+        true_ids.update(int(getattr(m, 'id', -1)) for m in getattr(msg, 'markers', []))
     dropped = sorted(true_ids - accepted)
     if dropped:
         sys.stderr.write('run_offline: WARNING: the bag\'s true markers %s are not in the '
