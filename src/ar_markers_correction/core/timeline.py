@@ -67,6 +67,7 @@ class Timeline(object):
         self.t_step = None          # stamp of the last SLAM step (the last applied frame)
         self.pending = []           # frames newer than the odometry: (stamp, markers)
         self.log = []               # the pieces of the last max_marker_age s
+        self._after = []            # the increment's (x, P) floats after each segment
 
     # -- odometry ------------------------------------------------------------------------
     def odom_order(self, stamp):
@@ -107,11 +108,24 @@ class Timeline(object):
         fold into the committed increment)."""
         if self._integrator is not None:
             self.motion.integrate_piece(self._integrator, *seg)
+        self._note_after(self._integrator)
         self.segments.append(seg)
         self.t_integrated = seg[1]
         horizon = seg[1] - self.max_age
         while self.segments and self.segments[0][1] < horizon:
             self.motion.integrate_piece(self.committed, *self.segments.pop(0))
+            if self._after is not None:
+                del self._after[0]
+
+    def _note_after(self, integ):
+        """Keep the increment's state after the segment just integrated into ``integ`` (for
+        :meth:`increment_to`); without a :class:`float_state.FloatState` increment, none."""
+        if self._after is not None:
+            floats = getattr(integ, 'floats', None)
+            if floats is None:
+                self._after = None
+            else:
+                self._after.append(floats())
 
     # -- saved states (:mod:`rewind`) ----------------------------------------------------
     def checkpoint(self):
@@ -126,6 +140,7 @@ class Timeline(object):
         integrator, committed, segments, t_integrated, self.t_step = saved
         self._integrator, self.committed, self.segments = integrator, committed, list(segments)
         self.t_integrated = t_integrated
+        self._after = None
         for seg in self.log:
             if seg[0] >= t_integrated:
                 self._take(seg)
@@ -168,8 +183,10 @@ class Timeline(object):
         only when asked, so that re-filtered frames do not integrate it each."""
         if self._integrator is None:
             integ = clone(self.committed)
+            self._after = []
             for seg in self.segments:
                 self.motion.integrate_piece(integ, *seg)
+                self._note_after(integ)
             self._integrator = integ
         return self._integrator
 
@@ -178,18 +195,36 @@ class Timeline(object):
         return self.t_odom - stamp > self.max_age or bool(
             self.segments and stamp < self.segments[0][0])
 
+    def _integrated_before(self, stamp):
+        """``(increment, k)``: a copy of the increment over the first ``k`` segments, all of
+        which end by ``stamp`` (k = 0: a copy of the committed increment)."""
+        after, segs = self._after, self.segments
+        if after is None or self._integrator is None or len(after) != len(segs):
+            return clone(self.committed), 0
+        k = 0
+        while k < len(segs) and segs[k][1] <= stamp:
+            k += 1
+        if k == 0:
+            return clone(self.committed), 0
+        upto = clone(self._integrator)
+        upto.set_floats(*after[k - 1])
+        return upto, k
+
     def increment_to(self, stamp):
         """The increment from the last SLAM step up to ``stamp`` (an integrator: x, P),
         exactly: the odometry newer than ``stamp`` is integrated again from ``stamp`` on
-        into the new current increment, so nothing is counted twice or lost."""
-        upto = clone(self.committed)
+        into the new current increment, so nothing is counted twice or lost. The segments
+        that end by ``stamp`` are not integrated again when the current increment's state
+        after them is kept (the same numbers: the same steps from the same state)."""
+        upto, k = self._integrated_before(stamp)
         kept = []
-        for a, b, v, extra in self.segments:
+        for a, b, v, extra in self.segments[k:]:
             if a < stamp:
                 self.motion.integrate_piece(upto, a, min(b, stamp), v, extra)
             if b > stamp:
                 kept.append((max(a, stamp), b, v, extra))
         self._integrator = None            # built when asked (:attr:`integrator`)
+        self._after = None
         self.committed = self.motion.new_integrator()
         self.segments = kept
         self.t_step = stamp
