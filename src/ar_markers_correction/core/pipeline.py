@@ -534,15 +534,19 @@ class EkfSlamPipeline(object):
             propagated through the composition Jacobians); None in localization mode while
             the robot is not localized (:meth:`localized`).
         """
+        out = self.pose_floats()
+        return None if out is None else (np.array(out[0]), np.array(out[1]).reshape(3, 3))
+
+    def pose_floats(self):
+        """:meth:`pose` as tuples of Python floats (3, and 9 row-major), or None."""
         robot = self._robot()
         if robot is None:
             return None
         x, P = robot
         integ = self.timeline.integrator
         floats = getattr(integ, 'floats', None)
-        pose, cov = se2_compose_covariance(
+        return se2_compose_covariance(
             x, P, *(floats() if floats is not None else (integ.get_x(), integ.get_P())))
-        return np.array(pose), np.array(cov).reshape(3, 3)
 
     def _robot(self):
         """The filter's robot pose and covariance at its last step, or None (lost)."""

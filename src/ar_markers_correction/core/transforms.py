@@ -74,10 +74,10 @@ def se2_compose_covariance(a, Pa, b, Pb):
 
 
 def _nine(m):
-    """A 3 x 3 matrix as 9 Python floats, row-major."""
+    """A 3 x 3 matrix (or 9 numbers, row-major) as 9 Python floats, row-major."""
     if type(m) is tuple and len(m) == 9:
         return m
-    return np.asarray(m, dtype=float).ravel().tolist()
+    return np.asarray(m, dtype=float).reshape(9).tolist()
 
 
 def se2_inverse(a):
@@ -118,14 +118,14 @@ def planar_covariance_6x6(cov3, fixed_variance=1e-9):
     layout of geometry_msgs' PoseWithCovariance / TwistWithCovariance) from a (3, 3)
     covariance of ``(x, y, yaw)``: indices 0, 1, 5; ``z``, roll and pitch, fixed by the planar
     model, get ``fixed_variance`` (0 for a covariance that has no such entries)."""
-    c = np.asarray(cov3, dtype=float).reshape(3, 3).tolist()
+    c00, c01, c02, c10, c11, c12, c20, c21, c22 = _nine(cov3)
     f = float(fixed_variance)
-    return [c[0][0], c[0][1], 0.0, 0.0, 0.0, c[0][2],
-            c[1][0], c[1][1], 0.0, 0.0, 0.0, c[1][2],
+    return [c00, c01, 0.0, 0.0, 0.0, c02,
+            c10, c11, 0.0, 0.0, 0.0, c12,
             0.0, 0.0, f, 0.0, 0.0, 0.0,
             0.0, 0.0, 0.0, f, 0.0, 0.0,
             0.0, 0.0, 0.0, 0.0, f, 0.0,
-            c[2][0], c[2][1], 0.0, 0.0, 0.0, c[2][2]]
+            c20, c21, 0.0, 0.0, 0.0, c22]
 
 
 def ellipse_points(mean, cov, probability=0.95, n=36):

@@ -26,6 +26,8 @@ This module uses the true Jacobian above (it equals ``I`` only when ``u`` has
 no linear velocity or ``t = 0``).  ``W = B t / 2`` is kept as the thesis and
 the SPEC state it: it is the exact ``df/dn`` of the thesis' noise model.
 """
+import collections
+import copy
 import math
 
 import numpy as np
@@ -66,6 +68,21 @@ class VelocityIntegrator(FloatState, ExtendedKalmanFilter):
         """Start a new increment: ``x = 0``, ``P = P0``."""
         self.x = np.zeros(STATE_DIM)
         self.P = np.copy(self.P0)
+
+    def clone(self):
+        """An independent copy (what :func:`core.rewind.clone` takes): the state tuples
+        shared (immutable), the arrays and containers copied; a subclass: ``deepcopy``."""
+        if type(self) is not VelocityIntegrator:
+            return copy.deepcopy(self)
+        out = object.__new__(VelocityIntegrator)
+        d = dict(self.__dict__)
+        d['counts'] = collections.Counter(self.counts)
+        d['gate_log'] = copy.copy(self.gate_log)
+        for k in ('_xa', '_Pa'):
+            if d.get(k) is not None:
+                d[k] = np.array(d[k], dtype=float)
+        out.__dict__ = d
+        return out
 
     def _own_model(self):
         """True while the model hooks are this class' (a subclass' own hooks take the

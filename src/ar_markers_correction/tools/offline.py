@@ -187,14 +187,28 @@ class _Replay(object):
         self.map_written = (None, None)       # (stamp (s), landmark count) of the last map
         self.map_due = None                   # stamp of an applied frame not yet written
         self.delay = rospy.Duration.from_sec(float(runner.ekf.option('odom_delay')))
+        self.delay_s = self.delay.to_sec()
         sigma = runner.noise_params
         self.twist_cov = planar_covariance_6x6(
             np.diag([sigma['sigma_v'] ** 2, 0.0, sigma['sigma_w'] ** 2]), 0.0)
         self.ts, self.poses, self.covs, self.ekf_t, self.stamps = [], [], [], [], []
+        self._conns = {} if hasattr(out, 'write_data') else None
 
     def write(self, topic, msg, t, raw=False):
         if self.out:
             self.out.write(topic, msg, t, raw=raw)
+
+    def write_raw(self, topic, record, t):
+        """``record`` ``(type, bytes, md5sum, class)`` on ``topic`` at ``t`` (a
+        :class:`bag_format.BagWriter`'s connection kept per topic)."""
+        if self._conns is None:
+            self.out.write(topic, record, t, raw=True)
+            return
+        conn = self._conns.get(topic)
+        if conn is None:
+            conn = self._conns[topic] = self.out.connection(topic, record[0], record[2],
+                                                            record[3]._full_text)
+        self.out.write_data(conn, record[1], t.secs, t.nsecs)
 
     def odom(self, stamp, msg):
         """One /odom message (an :class:`OdomInput`) through odomNoise and the EKF; the
@@ -203,8 +217,8 @@ class _Replay(object):
         if noisy is None or not result.status.used:
             return
         ekf = self.runner.ekf
-        pose, cov = ekf.pose()
-        self.ts.append(stamp + self.delay.to_sec())
+        pose, cov = ekf.pose_floats()
+        self.ts.append(stamp + self.delay_s)
         self.poses.append(pose)
         self.covs.append(cov)
         self.ekf_t.append(ekf.odom_time())
@@ -215,15 +229,13 @@ class _Replay(object):
             applied = result.last_applied()
             if applied is not None:
                 self.map_at(applied, t)
-            self.write(self.odom_topic, msg.raw, t, raw=True)
+            self.write_raw(self.odom_topic, msg.raw, t)
             npose, ncov, v, w = noisy
             if self.runner.noisy is not None:    # no odomNoise node, no /odomNoise (as live)
-                self.write('/odomNoise', _raw(Odometry, noisy_odometry_bytes(
-                    t, 'odom_noise', 'base_link', npose, ncov, v, w, self.twist_cov)), t,
-                    raw=True)
-            self.write('/turtlebotEKF/pose', _raw(Odometry, pose_msg_bytes(
-                pose_stamp, 'map', 'base_link', pose, cov, *ekf.velocity_estimate())), t,
-                raw=True)
+                self.write_raw('/odomNoise', _raw(Odometry, noisy_odometry_bytes(
+                    t, 'odom_noise', 'base_link', npose, ncov, v, w, self.twist_cov)), t)
+            self.write_raw('/turtlebotEKF/pose', _raw(Odometry, pose_msg_bytes(
+                pose_stamp, 'map', 'base_link', pose, cov, *ekf.motion.estimate_floats())), t)
 
     def frame(self, stamp, msg):
         """One detector frame through the corrector (as dataGetter.py) and the EKF."""
@@ -256,7 +268,8 @@ class _Replay(object):
 
     def result(self):
         ekf = self.runner.ekf
-        return {'t': np.array(self.ts), 'pose': np.array(self.poses), 'cov': np.array(self.covs),
+        covs = np.array(self.covs).reshape(-1, 3, 3) if self.covs else np.array([])
+        return {'t': np.array(self.ts), 'pose': np.array(self.poses), 'cov': covs,
                 'landmarks': ekf.landmarks(), 'counters': dict(ekf.counters())}
 
     def smooth(self, res, key_spacing):
