@@ -142,8 +142,18 @@ class SightingLimits(object):
         (both finite: checked by the caller)."""
         if math.hypot(float(xy[0]), float(xy[1])) > self.range_max:
             return False
-        ev = np.linalg.eigvalsh(0.5 * (cov + cov.T))
-        return bool(ev[0] >= 0.0 and ev[-1] <= self.var_max)
+        (a, b), (c, d) = np.asarray(cov, dtype=float).tolist()
+        lo, hi = eigenvalues_2x2(a, 0.5 * (b + c), d)
+        return bool(lo >= 0.0 and hi <= self.var_max)
+
+
+def eigenvalues_2x2(a, b, d):
+    """``(smaller, larger)`` eigenvalue of the symmetric ``[[a, b], [b, d]]`` in closed form
+    (the diagonal itself when ``b`` is 0), what ``np.linalg.eigvalsh`` gives to rounding."""
+    if b == 0.0:
+        return (a, d) if a <= d else (d, a)
+    m, r = 0.5 * (a + d), math.hypot(0.5 * (a - d), b)
+    return m - r, m + r
 
 
 def cap(items, limit):

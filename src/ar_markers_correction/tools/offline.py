@@ -35,6 +35,7 @@ import struct
 
 import genpy
 import genpy.dynamic
+import genpy.message
 import numpy as np
 import rospy
 
@@ -121,12 +122,27 @@ def _read_bag(path):
 
 
 def message_class(conn):
-    """The message class of a :class:`bag_format.Connection` as ``rosbag`` makes it (generated
-    from the bag's definition; cached by md5sum)."""
+    """The message class of a :class:`bag_format.Connection` as ``rosbag`` makes it: the
+    installed one when the bag holds its definition, else generated from the bag's
+    definition (cached by md5sum)."""
     cls = _CLASSES.get(conn.md5sum)
     if cls is None:
-        cls = _CLASSES[conn.md5sum] = genpy.dynamic.generate_dynamic(
-            conn.type, conn.definition)[conn.type]
+        cls = _installed_class(conn)
+        if cls is None:
+            cls = genpy.dynamic.generate_dynamic(conn.type, conn.definition)[conn.type]
+        _CLASSES[conn.md5sum] = cls
+    return cls
+
+
+def _installed_class(conn):
+    """The installed message class of ``conn``'s type when it is the bag's (same md5sum and
+    definition text: the class rosbag would generate), else None."""
+    try:
+        cls = genpy.message.get_message_class(conn.type)
+    except (ImportError, ValueError, AttributeError):
+        return None
+    if cls is None or cls._md5sum != conn.md5sum or cls._full_text != conn.definition:
+        return None
     return cls
 
 
