@@ -13,8 +13,14 @@ IDENTITY = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
 def mul(a, b):
     """``a b``."""
-    return [a[r] * b[c] + a[r + 1] * b[c + 3] + a[r + 2] * b[c + 6]
-            for r in (0, 3, 6) for c in (0, 1, 2)]
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = a
+    b0, b1, b2, b3, b4, b5, b6, b7, b8 = b
+    return [a0 * b0 + a1 * b3 + a2 * b6, a0 * b1 + a1 * b4 + a2 * b7,
+            a0 * b2 + a1 * b5 + a2 * b8,
+            a3 * b0 + a4 * b3 + a5 * b6, a3 * b1 + a4 * b4 + a5 * b7,
+            a3 * b2 + a4 * b5 + a5 * b8,
+            a6 * b0 + a7 * b3 + a8 * b6, a6 * b1 + a7 * b4 + a8 * b7,
+            a6 * b2 + a7 * b5 + a8 * b8]
 
 
 def mul_t(a, b):
@@ -67,9 +73,13 @@ def add(a, b):
 
 def symmetrize(m):
     """``(m + m^T) / 2``, as ``0.5 * (m + m.T)`` computes it."""
-    return [0.5 * (m[i] + m[j]) for i, j in SYM_PAIRS]
+    m0, m1, m2, m3, m4, m5, m6, m7, m8 = m
+    e1, e2, e5 = 0.5 * (m1 + m3), 0.5 * (m2 + m6), 0.5 * (m5 + m7)
+    return [0.5 * (m0 + m0), e1, e2, e1, 0.5 * (m4 + m4), e5, e2, e5, 0.5 * (m8 + m8)]
 
 
 def apply(m, v):
     """``m v`` for a 3-vector ``v``."""
-    return [m[r] * v[0] + m[r + 1] * v[1] + m[r + 2] * v[2] for r in (0, 3, 6)]
+    v0, v1, v2 = v
+    return [m[0] * v0 + m[1] * v1 + m[2] * v2, m[3] * v0 + m[4] * v1 + m[5] * v2,
+            m[6] * v0 + m[7] * v1 + m[8] * v2]

@@ -46,7 +46,7 @@ def _noisy_fields(pose, cov, v, w, twist_cov):
     """The 85 doubles of :func:`noisy_odometry_msg` after its header."""
     return ([float(pose[0]), float(pose[1]), 0.0] + list(yaw_to_quaternion(pose[2]))
             + planar_covariance_6x6(cov, 0.0) + [float(v), 0.0, 0.0, 0.0, 0.0, float(w)]
-            + [float(c) for c in twist_cov])
+            + (list(twist_cov) if type(twist_cov) is tuple else [float(c) for c in twist_cov]))
 
 
 def _fill_odometry(msg, stamp, frame, child_frame, f):

@@ -205,8 +205,8 @@ class _Replay(object):
         self.delay = rospy.Duration.from_sec(float(runner.ekf.option('odom_delay')))
         self.delay_s = self.delay.to_sec()
         sigma = runner.noise_params
-        self.twist_cov = planar_covariance_6x6(
-            np.diag([sigma['sigma_v'] ** 2, 0.0, sigma['sigma_w'] ** 2]), 0.0)
+        self.twist_cov = tuple(float(c) for c in planar_covariance_6x6(
+            np.diag([sigma['sigma_v'] ** 2, 0.0, sigma['sigma_w'] ** 2]), 0.0))
         self.ts, self.poses, self.covs, self.ekf_t, self.stamps = [], [], [], [], []
         self._conns = {} if hasattr(out, 'write_data') else None
 
