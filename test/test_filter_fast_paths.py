@@ -136,3 +136,92 @@ def test_a_subclass_with_its_own_hooks_takes_the_generic_path():
     Ekf.update(w, y, R)
     np.testing.assert_array_equal(v.x, w.x)
     np.testing.assert_allclose(v.x, np.array([0.2, 0.0, 0.4]) * 2.0 / 4.01, rtol=1e-12)
+
+
+def test_propagate_is_the_sandwiches_and_numpys():
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        a, b = rng.normal(size=(3, 3)), rng.normal(size=(3, 3))
+        p, q = random_spd(rng, 1.0), random_spd(rng, 1e-3)
+        fa, fb, fp, fq = [m.ravel().tolist() for m in (a, b, p, q)]
+        got = mat3.propagate(fa, fp, fb, fq)
+        # the same operations as the listed helpers: the same numbers, exactly
+        assert list(got) == mat3.symmetrize(mat3.add(mat3.sandwich(fa, fp),
+                                                     mat3.sandwich(fb, fq)))
+        ref = a.dot(p).dot(a.T) + b.dot(q).dot(b.T)
+        np.testing.assert_allclose(got, (0.5 * (ref + ref.T)).ravel(), rtol=1e-12,
+                                   atol=1e-15)
+        assert got[1] == got[3] and got[2] == got[6] and got[5] == got[7]
+
+
+def numpy_integrator_step(x, P, t, u, Q):
+    """The integrator's prediction written with numpy from the module docstring (an
+    independent reference of the float code)."""
+    vx, vy, w = u
+    c, s = np.cos(x[2]), np.sin(x[2])
+    B = np.array([[c * t, -s * t, 0.0], [s * t, c * t, 0.0], [0.0, 0.0, t]])
+    A = np.array([[1.0, 0.0, -t * (s * vx + c * vy)], [0.0, 1.0, t * (c * vx - s * vy)],
+                  [0.0, 0.0, 1.0]])
+    W = B * (0.5 * t)
+    x_new = x + B.dot(u)
+    x_new[2] = (x_new[2] + np.pi) % (2 * np.pi) - np.pi
+    P_new = A.dot(P).dot(A.T) + W.dot(Q).dot(W.T)
+    return x_new, 0.5 * (P_new + P_new.T)
+
+
+def test_integrator_floats_match_a_numpy_reference():
+    rng = np.random.default_rng(31)
+    integ = VelocityIntegrator()
+    x, P = np.zeros(3), integ.get_P()
+    for k in range(500):
+        t = float(rng.uniform(0.0, 0.1))
+        u = (rng.normal(size=3) * [0.5, 0.05, 1.5]).tolist()
+        Q = random_spd(rng, 10.0 ** rng.uniform(-5, 1))
+        assert integ.prediction_floats(t, u, tuple(Q.ravel().tolist()))
+        x, P = numpy_integrator_step(x, P, t, np.array(u), Q)
+        fx, fP = integ.floats()
+        assert all(type(v) is float for v in fx + fP)
+        np.testing.assert_allclose(fx, x, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(np.reshape(fP, (3, 3)), P, rtol=1e-11, atol=1e-16)
+    assert np.max(np.abs(x[:2])) > 0.1
+
+
+def test_float_state_reads_writes_and_copies_as_plain_attributes():
+    rng = np.random.default_rng(8)
+    integ = VelocityIntegrator()
+    Q = tuple((np.eye(3) * 1e-3).ravel().tolist())
+    integ.prediction_floats(0.05, (0.4, 0.0, 0.6), Q)
+    x_before = integ.get_x()
+    copy_x = integ.get_x()
+    copy_x[0] = 99.0                           # a copy: not the state
+    np.testing.assert_array_equal(integ.get_x(), x_before)
+    live = integ.x                             # the state itself: changed in place, seen
+    live[0] = 7.0
+    assert integ.floats()[0][0] == 7.0 and integ.get_x()[0] == 7.0
+    integ.P[1, 1] = 0.25
+    assert integ.floats()[1][4] == 0.25
+    twin = VelocityIntegrator()
+    twin.x, twin.P = integ.get_x(), integ.get_P()
+    integ.prediction_floats(0.05, (0.4, 0.0, 0.6), Q)
+    twin.prediction(0.05, np.array([0.4, 0.0, 0.6]), np.eye(3) * 1e-3)
+    assert twin.floats() == integ.floats()    # the array API and the floats API agree
+    from ar_markers_correction.core.rewind import clone
+    c = clone(integ)
+    assert type(c) is VelocityIntegrator and c.floats() == integ.floats()
+    c.prediction_floats(0.05, (1.0, 0.0, 0.0), Q)
+    c.counts['x'] += 1
+    assert c.floats() != integ.floats() and 'x' not in integ.counts
+    vel = TurtlebotVelocityEkf(np.zeros(3), np.eye(3) * 0.05)
+    for _ in range(5):
+        vel.prediction(0.02, None, np.eye(3) * float(rng.uniform(1, 100)))
+        vel.update(rng.normal(size=3) * 0.1, np.eye(3) * 0.01)
+    assert isinstance(vel.x, np.ndarray) and vel.P.shape == (3, 3)
+    assert vel.floats() == (tuple(vel.x.tolist()), tuple(vel.P.ravel().tolist()))
+
+
+def test_a_subclass_clone_is_deep():
+    own = StudentIntegrator()
+    own.notes = [[1.0]]
+    c = own.clone()
+    c.notes[0][0] = 2.0
+    assert own.notes == [[1.0]] and type(c) is StudentIntegrator

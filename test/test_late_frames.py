@@ -127,3 +127,41 @@ def test_localization_mode_refilters_too(inputs, add):
     assert c_on['landmarks_added'] == (2 if add else 0)
     assert late.landmark_count() == on_time.landmark_count()
     assert np.allclose(state(late), state(on_time), rtol=0, atol=1e-9)
+
+
+def test_the_kept_increment_states_give_the_recomputed_increments(inputs, monkeypatch):
+    """``Timeline.increment_to`` takes the segments that end by a frame's stamp from the
+    states kept after each (``_after``) instead of integrating them again: the same
+    arithmetic, so the run equals one without the kept states bit for bit (on time and with
+    late, re-filtered frames)."""
+    from ar_markers_correction.core import timeline
+    odom, frames = inputs
+
+    def run(events):                 # as the node and the offline runner: a pose per odom
+        ekf = EkfSlamPipeline()
+        for kind, msg in events:
+            if kind == 'odom':
+                ekf.on_odom(*msg)
+                ekf.pose()
+            else:
+                ekf.on_markers(*msg)
+        return ekf
+    for d in (np.zeros(len(frames)), delays(len(frames), 1.0)):
+        fast = run(deliver(odom, frames, d))
+        used = []
+        real = timeline.Timeline._integrated_before
+
+        def spy(self, stamp):
+            out = real(self, stamp)
+            used.append(out[1])
+            return out
+        monkeypatch.setattr(timeline.Timeline, '_integrated_before', spy)
+        run(deliver(odom, frames, d))
+        assert sum(1 for k in used if k > 0) > len(frames) // 5    # the kept states used
+        monkeypatch.setattr(timeline.Timeline, '_note_after',
+                            lambda self, integ: setattr(self, '_after', None))
+        slow = run(deliver(odom, frames, d))
+        monkeypatch.undo()
+        np.testing.assert_array_equal(state(fast), state(slow))
+        np.testing.assert_array_equal(np.concatenate([np.ravel(v) for v in fast.pose()]),
+                                      np.concatenate([np.ravel(v) for v in slow.pose()]))

@@ -10,7 +10,6 @@ truth odometry, tf, detections and true marker map.
 import struct
 
 import numpy as np
-import rospy
 from geometry_msgs.msg import Point, PoseStamped, PoseWithCovarianceStamped, TransformStamped
 from nav_msgs.msg import Odometry, Path
 from tf2_msgs.msg import TFMessage
@@ -265,6 +264,7 @@ TRUTH_SIGMA = 1e-4  # m / rad: nominal covariance of the ground truth in /odom
 
 def sim_stamp(t):
     """rospy.Time of the run time ``t`` (s)."""
+    import rospy         # here: the offline runner, which needs no rospy, imports this module
     return rospy.Time.from_sec(SIM_T0 + float(t))
 
 

@@ -37,7 +37,6 @@ import genpy
 import genpy.dynamic
 import genpy.message
 import numpy as np
-import rospy
 
 from ar_markers_correction.core.outcomes import Status
 from ar_markers_correction.core.pipeline_runner import PipelineRunner
@@ -202,7 +201,7 @@ class _Replay(object):
         self.map_period = float(map_period)
         self.map_written = (None, None)       # (stamp (s), landmark count) of the last map
         self.map_due = None                   # stamp of an applied frame not yet written
-        self.delay = rospy.Duration.from_sec(float(runner.ekf.option('odom_delay')))
+        self.delay = genpy.Duration.from_sec(float(runner.ekf.option('odom_delay')))
         self.delay_s = self.delay.to_sec()
         sigma = runner.noise_params
         self.twist_cov = tuple(float(c) for c in planar_covariance_6x6(
@@ -273,7 +272,7 @@ class _Replay(object):
         if not (final or n != last_n or last is None or stamp - last >= self.map_period):
             self.map_due = (stamp, t)
             return
-        self.write('/turtlebotEKF/map', map_msg(rospy.Time.from_sec(stamp), 'map',
+        self.write('/turtlebotEKF/map', map_msg(genpy.Time.from_sec(stamp), 'map',
                                                 self.runner.ekf.map_entries()), t)
         self.map_written, self.map_due = (stamp, n), None
 
@@ -363,7 +362,7 @@ def run_bag(in_bag, out_bag=None, progress=None, odom_topic='/odom',
             if progress is not None and k % 500 == 0:
                 progress(k / float(max(1, len(items))))
             if topic in truth_topics:
-                replay.write(topic, msg, rospy.Time.from_sec(stamp))
+                replay.write(topic, msg, genpy.Time.from_sec(stamp))
             elif topic == odom_topic:
                 replay.odom(stamp, msg)
             else:
