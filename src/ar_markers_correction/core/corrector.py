@@ -167,9 +167,38 @@ def transform_marker(marker, R, t):
         The full covariance of the position in the target frame.
     """
     R = _check_rotation(R)
-    t = np.asarray(t, dtype=float).reshape(3)
-    cov, std = rotate_deviation(R, marker.deviation)
-    return CorrectedMarker(marker.id, R @ np.asarray(marker.position, dtype=float) + t, std), cov
+    t0, t1, t2 = np.asarray(t, dtype=float).reshape(3).tolist()
+    s0, s1, s2 = _sigma3(marker.deviation)
+    p0, p1, p2 = np.asarray(marker.position, dtype=float).reshape(3).tolist()
+    # in Python floats (3 x 3: numpy's call overhead is most of the cost): R p + t and
+    # R diag(sigma^2) R^T symmetrized, the numbers of rotate_deviation to rounding
+    (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = R.tolist()
+    v0, v1, v2 = s0 * s0, s1 * s1, s2 * s2
+    ra, rb, rc = (a0 * v0, a1 * v1, a2 * v2), (b0 * v0, b1 * v1, b2 * v2), \
+        (c0 * v0, c1 * v1, c2 * v2)
+    caa = ra[0] * a0 + ra[1] * a1 + ra[2] * a2
+    cbb = rb[0] * b0 + rb[1] * b1 + rb[2] * b2
+    ccc = rc[0] * c0 + rc[1] * c1 + rc[2] * c2
+    cab = 0.5 * ((ra[0] * b0 + ra[1] * b1 + ra[2] * b2) + (rb[0] * a0 + rb[1] * a1 + rb[2] * a2))
+    cac = 0.5 * ((ra[0] * c0 + ra[1] * c1 + ra[2] * c2) + (rc[0] * a0 + rc[1] * a1 + rc[2] * a2))
+    cbc = 0.5 * ((rb[0] * c0 + rb[1] * c1 + rb[2] * c2) + (rc[0] * b0 + rc[1] * b1 + rc[2] * b2))
+    cov = np.array([[caa, cab, cac], [cab, cbb, cbc], [cac, cbc, ccc]])
+    std = np.array([math.sqrt(max(caa, 0.0)), math.sqrt(max(cbb, 0.0)),
+                    math.sqrt(max(ccc, 0.0))])
+    position = np.array([a0 * p0 + a1 * p1 + a2 * p2 + t0, b0 * p0 + b1 * p1 + b2 * p2 + t1,
+                         c0 * p0 + c1 * p1 + c2 * p2 + t2])
+    return CorrectedMarker(marker.id, position, std), cov
+
+
+def _sigma3(sigma):
+    """``sigma`` as 3 Python floats, each finite and >= 0 (ValueError otherwise, as
+    :func:`rotate_deviation`)."""
+    s = np.asarray(sigma, dtype=float)
+    if s.shape == (3,):
+        s0, s1, s2 = s.tolist()
+        if s0 >= 0.0 and s1 >= 0.0 and s2 >= 0.0 and math.isfinite(s0 + s1 + s2):
+            return s0, s1, s2
+    raise ValueError('rotate_deviation: sigma must be 3 finite values >= 0, got %r' % (s,))
 
 
 def transform_markers(markers, R, t):
@@ -267,28 +296,28 @@ class MarkerCorrector(object):
         if mid not in self.accepted_ids:
             return None, 'unknown_id'
         try:
-            raw = np.array([x, y, z], dtype=float)
+            rx, ry, rz = float(x), float(y), float(z)
         except (TypeError, ValueError):
             return None, 'non_finite'
-        if not np.all(np.isfinite(raw)):
+        if not (math.isfinite(rx) and math.isfinite(ry) and math.isfinite(rz)):
             return None, 'non_finite'
-        if float(np.max(np.abs(raw))) > self.plausible_range:
+        if max(abs(rx), abs(ry), abs(rz)) > self.plausible_range:
             return None, 'implausible'
-        if raw[2] <= 0.0:
+        if rz <= 0.0:
             return None, 'behind_camera'
         try:
-            xc, yc, zc = self.model.correct(float(raw[0]), float(raw[1]), float(raw[2]))
+            xc, yc, zc = self.model.correct(rx, ry, rz)
         except OverflowError:  # Python floats raise instead of giving inf
             return None, 'non_finite'
-        position = np.array([xc, yc, zc], dtype=float)
-        if not np.all(np.isfinite(position)):
+        xc, yc, zc = float(xc), float(yc), float(zc)
+        if not (math.isfinite(xc) and math.isfinite(yc) and math.isfinite(zc)):
             return None, 'non_finite'
-        if position[2] <= 0.0:
+        if zc <= 0.0:
             return None, 'behind_camera'
-        if position[2] > self.max_range_z:
+        if zc > self.max_range_z:
             return None, 'out_of_range'
         deviation = np.array(self.model.deviation(xc, zc), dtype=float)
-        return CorrectedMarker(mid, position, deviation), None
+        return CorrectedMarker(mid, np.array([xc, yc, zc]), deviation), None
 
     def select(self, ids, limit):
         """Indices of the detections (by their ``ids``) to correct in a frame: those with an
