@@ -245,7 +245,7 @@ class EkfSlamPipeline(object):
             FUTURE) and ``applied``, the queued marker frames this message released.
         """
         twist = self.motion.scaled(twist)
-        if not (np.all(np.isfinite(twist)) and math.isfinite(stamp)):
+        if not (all(map(math.isfinite, twist.ravel().tolist())) and math.isfinite(stamp)):
             self._counters['odom_non_finite'] += 1
             return OdomResult(Status.NON_FINITE, ())
         stamp = stamp + self.motion.delay

@@ -65,7 +65,8 @@ class TurtlebotVelocityEkf(FloatState, ExtendedKalmanFilter):
     def prediction(self, inc_t=0.0, u=None, Q=None):
         """:meth:`ExtendedKalmanFilter.prediction` with ``A = I``, ``W = t I`` written out:
         ``x`` unchanged, ``P <- P + t Q t`` (the generic products' numbers exactly)."""
-        if type(Q) is tuple:            # the pipeline's 9 floats, row-major
+        nine = type(Q) is tuple and len(Q) == 9          # the pipeline's floats, row-major
+        if nine and not self._own_model():
             Q = np.array(Q, dtype=float).reshape(STATE_DIM, STATE_DIM)
         if not self._own_model():
             return ExtendedKalmanFilter.prediction(self, inc_t, u, Q)
@@ -74,10 +75,11 @@ class TurtlebotVelocityEkf(FloatState, ExtendedKalmanFilter):
             raise ValueError('inc_t must be >= 0 s, got %r' % inc_t)
         if Q is None:
             raise ValueError('prediction needs the process noise covariance Q')
-        q = _as_square(Q, 'Q', STATE_DIM).ravel().tolist()
+        q = Q if nine else _as_square(Q, 'Q', STATE_DIM).ravel().tolist()
         x, P = self.floats()
         if len(x) != STATE_DIM:
-            return ExtendedKalmanFilter.prediction(self, inc_t, u, Q)
+            return ExtendedKalmanFilter.prediction(
+                self, inc_t, u, np.array(q, dtype=float).reshape(STATE_DIM, STATE_DIM))
         M = [p + (v * inc_t) * inc_t for p, v in zip(P, q)]
         P_new = tuple(symmetrize(M))
         if not all(map(math.isfinite, P_new)):
@@ -96,8 +98,8 @@ class TurtlebotVelocityEkf(FloatState, ExtendedKalmanFilter):
         """
         if not self._own_model() or self.innovation_angle is not None:
             return ExtendedKalmanFilter.update(self, y, R, s)
-        yl = _as_vector(y, 'y', STATE_DIM).tolist()
-        r = _as_square(R, 'R', STATE_DIM).ravel().tolist()
+        yl = _floats(y, STATE_DIM) or _as_vector(y, 'y', STATE_DIM).tolist()
+        r = _floats(R, STATE_DIM * STATE_DIM) or _as_square(R, 'R', STATE_DIM).ravel().tolist()
         x, P = self.floats()
         z = [a - b for a, b in zip(yl, x)]
         Z = symmetrize(add(P, r))
@@ -147,6 +149,15 @@ class TurtlebotVelocityEkf(FloatState, ExtendedKalmanFilter):
     def calculate_H(self, s=None):
         """``H = dh/dx = I``, shape (3, 3)."""
         return _eye(STATE_DIM).copy()
+
+
+def _floats(a, n):
+    """The float64 array ``a`` of ``n`` entries (a (3,) vector, a (3, 3) matrix) as a list
+    of Python floats, row-major; None for anything else (the caller checks it)."""
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.size == n and (
+            a.shape == (n,) if n == STATE_DIM else a.shape == (STATE_DIM, STATE_DIM)):
+        return a.ravel().tolist()
+    return None
 
 
 def _dot(a, b):
