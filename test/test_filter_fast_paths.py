@@ -225,3 +225,19 @@ def test_a_subclass_clone_is_deep():
     c = own.clone()
     c.notes[0][0] = 2.0
     assert own.notes == [[1.0]] and type(c) is StudentIntegrator
+
+
+def test_structured_sandwiches_are_the_generic_ones_exactly():
+    """``sandwich_shear`` / ``sandwich_rot`` leave out the products by 0 and 1 of a pose
+    Jacobian / a scaled rotation: for finite inputs the same numbers as ``sandwich``."""
+    rng = np.random.default_rng(9)
+    for _ in range(500):
+        m = rng.normal(size=9).tolist()
+        a, b, c, s, r = (rng.normal(size=5) * 10.0 ** rng.uniform(-3, 2, 5)).tolist()
+        shear = (1.0, 0.0, a, 0.0, 1.0, b, 0.0, 0.0, 1.0)
+        rot = (c, -s, 0.0, s, c, 0.0, 0.0, 0.0, r)
+        assert mat3.sandwich_shear(a, b, m) == mat3.sandwich(shear, m)
+        assert mat3.sandwich_rot(c, s, r, m) == mat3.sandwich(rot, m)
+        q = rng.normal(size=9).tolist()
+        assert mat3.symmetric_sum(mat3.sandwich_shear(a, b, m), mat3.sandwich_rot(c, s, r, q)) \
+            == mat3.propagate(shear, m, rot, q)

@@ -140,8 +140,9 @@ def propagate_covariance(P, pose, v, w, dt, sigma_v, sigma_w):
     A = (1.0, 0.0, -v * s * dt, 0.0, 1.0, v * c * dt, 0.0, 0.0, 1.0)  # motion_jacobians'
     W = (c * dt, 0.0, 0.0, s * dt, 0.0, 0.0, 0.0, dt, 0.0)            # W, a zero 3rd column
     Q = (sigma_v ** 2, 0.0, 0.0, 0.0, sigma_w ** 2, 0.0, 0.0, 0.0, 0.0)
-    return np.array(mat3.propagate(A, np.asarray(P, dtype=float).ravel().tolist(), W, Q)
-                    ).reshape(3, 3)
+    P9 = np.asarray(P, dtype=float).ravel().tolist()
+    return np.array(mat3.symmetric_sum(mat3.sandwich_shear(A[2], A[5], P9),  # A's shape
+                                       mat3.sandwich(W, Q))).reshape(3, 3)
 
 
 def twist_covariance(sigma_v, sigma_w):

@@ -68,9 +68,10 @@ def se2_compose_covariance(a, Pa, b, Pb):
     bx, by, bth = [float(v) for v in b]
     c, s = math.cos(ath), math.sin(ath)
     pose = (ax + c * bx - s * by, ay + s * bx + c * by, float(wrap_angle(ath + bth)))
-    ja = (1.0, 0.0, -s * bx - c * by, 0.0, 1.0, c * bx - s * by, 0.0, 0.0, 1.0)
-    jb = (c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
-    return pose, mat3.propagate(ja, _nine(Pa), jb, _nine(Pb))
+    # J_a = [[1, 0, -s bx - c by], [0, 1, c bx - s by], [0, 0, 1]], J_b = Rot(ath) + 1
+    return pose, mat3.symmetric_sum(mat3.sandwich_shear(-s * bx - c * by, c * bx - s * by,
+                                                        _nine(Pa)),
+                                    mat3.sandwich_rot(c, s, 1.0, _nine(Pb)))
 
 
 def _nine(m):

@@ -35,7 +35,7 @@ import numpy as np
 from .angles import wrap_angle
 from .ekf import ExtendedKalmanFilter, PREDICTION_NON_FINITE, _as_square
 from .float_state import FloatState
-from .mat3 import propagate
+from .mat3 import sandwich_rot, sandwich_shear, symmetric_sum
 
 STATE_DIM = 3
 #: The hooks :meth:`VelocityIntegrator.prediction` writes out.
@@ -123,9 +123,10 @@ class VelocityIntegrator(FloatState, ExtendedKalmanFilter):
         c, s = math.cos(psi), math.sin(psi)
         ct, st, h = c * t, s * t, 0.5 * t
         x_new = (dx + (ct * vx - st * vy), dy + (st * vx + ct * vy), wrap_angle(psi + t * w))
-        A = (1.0, 0.0, -t * (s * vx + c * vy), 0.0, 1.0, t * (c * vx - s * vy), 0.0, 0.0, 1.0)
-        W = (ct * h, -st * h, 0.0, st * h, ct * h, 0.0, 0.0, 0.0, t * h)
-        P_new = propagate(A, P, W, Q)
+        # A = [[1, 0, a], [0, 1, b], [0, 0, 1]], W = [[ct h, -st h, 0], [st h, ct h, 0],
+        # [0, 0, t h]]: mat3.propagate(A, P, W, Q) without its products by 0 and 1
+        P_new = symmetric_sum(sandwich_shear(-t * (s * vx + c * vy), t * (c * vx - s * vy), P),
+                              sandwich_rot(ct * h, st * h, t * h, Q))
         if not all(map(math.isfinite, x_new + P_new)):
             self.counts[PREDICTION_NON_FINITE] += 1
             return False

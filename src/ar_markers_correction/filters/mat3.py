@@ -53,17 +53,48 @@ def sandwich(a, m):
             t6 * a6 + t7 * a7 + t8 * a8]
 
 
-def propagate(a, p, b, q):
-    """``(S + S^T) / 2`` of ``S = a p a^T + b q b^T`` (row-major 9, a tuple): a filter's
-    covariance step (prediction ``A P A^T + W Q W^T``, Joseph update ``(I - K) P (I - K)^T
-    + K R K^T``); the numbers of ``symmetrize(add(sandwich(a, p), sandwich(b, q)))``."""
-    s0, s1, s2, s3, s4, s5, s6, s7, s8 = sandwich(a, p)
-    u0, u1, u2, u3, u4, u5, u6, u7, u8 = sandwich(b, q)
+def sandwich_shear(a, b, m):
+    """``A m A^T`` for ``A = [[1, 0, a], [0, 1, b], [0, 0, 1]]`` (a pose Jacobian): the
+    numbers of :func:`sandwich` with that ``A``, its products by 0 and 1 left out (the
+    same for finite ``m``)."""
+    m0, m1, m2, m3, m4, m5, m6, m7, m8 = m
+    t0, t1, t2 = m0 + a * m6, m1 + a * m7, m2 + a * m8
+    t3, t4, t5 = m3 + b * m6, m4 + b * m7, m5 + b * m8
+    return [t0 + t2 * a, t1 + t2 * b, t2,
+            t3 + t5 * a, t4 + t5 * b, t5,
+            m6 + m8 * a, m7 + m8 * b, m8]
+
+
+def sandwich_rot(c, s, r, m):
+    """``W m W^T`` for ``W = [[c, -s, 0], [s, c, 0], [0, 0, r]]`` (a rotation, scaled):
+    the numbers of :func:`sandwich` with that ``W``, its products by 0 left out (the same
+    for finite ``m``)."""
+    m0, m1, m2, m3, m4, m5, m6, m7, m8 = m
+    t0, t1, t2 = c * m0 - s * m3, c * m1 - s * m4, c * m2 - s * m5
+    t3, t4, t5 = s * m0 + c * m3, s * m1 + c * m4, s * m2 + c * m5
+    t6, t7, t8 = r * m6, r * m7, r * m8
+    return [t0 * c - t1 * s, t0 * s + t1 * c, t2 * r,
+            t3 * c - t4 * s, t3 * s + t4 * c, t5 * r,
+            t6 * c - t7 * s, t6 * s + t7 * c, t8 * r]
+
+
+def symmetric_sum(s, u):
+    """``(S + S^T) / 2`` of ``S = s + u`` (row-major 9, a tuple), as
+    ``symmetrize(add(s, u))`` computes it."""
+    s0, s1, s2, s3, s4, s5, s6, s7, s8 = s
+    u0, u1, u2, u3, u4, u5, u6, u7, u8 = u
     d0, d1, d2 = s0 + u0, s1 + u1, s2 + u2
     d3, d4, d5 = s3 + u3, s4 + u4, s5 + u5
     d6, d7, d8 = s6 + u6, s7 + u7, s8 + u8
     e1, e2, e5 = 0.5 * (d1 + d3), 0.5 * (d2 + d6), 0.5 * (d5 + d7)
     return (0.5 * (d0 + d0), e1, e2, e1, 0.5 * (d4 + d4), e5, e2, e5, 0.5 * (d8 + d8))
+
+
+def propagate(a, p, b, q):
+    """``(S + S^T) / 2`` of ``S = a p a^T + b q b^T`` (row-major 9, a tuple): a filter's
+    covariance step (prediction ``A P A^T + W Q W^T``, Joseph update ``(I - K) P (I - K)^T
+    + K R K^T``); the numbers of ``symmetrize(add(sandwich(a, p), sandwich(b, q)))``."""
+    return symmetric_sum(sandwich(a, p), sandwich(b, q))
 
 
 def add(a, b):
