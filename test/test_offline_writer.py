@@ -1,10 +1,15 @@
-"""The offline runner's cheap writing: the Odometry bytes it packs are genpy's, its bag times
-sort as genpy's, and its output bag reads as the message objects would have written it.
+"""The offline runner's cheap reading and writing: the Odometry bytes it packs are genpy's,
+its bag writer writes rosbag's file, its reader gives rosbag's input, and its output bag reads
+as the message objects would have written it.
 
 * ``nodes.messages.pose_msg_bytes`` / ``noisy_odometry_bytes`` against ``serialize`` of the
   ``pose_msg`` / ``noisy_odometry_msg`` objects of the same seeded values (random poses,
   covariances, twists, stamps, frame names with non-ASCII characters);
-* ``tools.offline._BagTime`` orders like ``rospy.Time`` (also against plain times);
+* a simulated run through ``run_bag`` with :class:`tools.bag_format.BagWriter` and with
+  ``rosbag.Bag`` as the writer: the two output files are equal byte for byte (so ``rosbag
+  info``, ``rosbag play`` and every reader see the same topics, messages, stamps and
+  connection headers); the input read by ``tools.bag_format`` equals the input read by
+  rosbag (order, stamps, fields);
 * a 20 s simulated run through ``run_bag``: every ``/odom`` record of the output equals the
   input's bytes, and every ``/odomNoise`` and ``/turtlebotEKF/pose`` message deserializes to
   the values the genpy builders give for the same run (checked against a rewrite of the bag
@@ -57,20 +62,31 @@ def test_odometry_bytes_are_genpys():
             serialized(messages.noisy_odometry_msg(*args))
 
 
-def test_bag_time_orders_as_rospy_time():
-    rng = np.random.default_rng(3)
-    times = [rospy.Time(int(s), int(n)) for s, n in zip(rng.integers(0, 5, 40),
-                                                        rng.integers(0, 10 ** 9, 40))]
-    times += [rospy.Time(2, 0), rospy.Time(2, 0)]
-    fast = [offline._BagTime(t.secs, t.nsecs) if k % 2 else offline._BagTime.of(t)
-            for k, t in enumerate(times)]
-    assert all((f.secs, f.nsecs) == (t.secs, t.nsecs) for f, t in zip(fast, times))
-    for a, fa in zip(times, fast):
-        for b, fb in zip(times, fast):
-            assert (fa < fb, fa <= fb, fa > fb, fa >= fb, fa == fb) == \
-                (a < b, a <= b, a > b, a >= b, a == b)
-            assert (fa < b, fa >= b, fa == b) == (a < b, a >= b, a == b)
-    assert hash(fast[-1]) == hash(times[-1])
+def test_the_output_bag_is_rosbags_and_the_input_rosbags(tmp_path):
+    world = load_world(bundled.path('config/worlds/cirs_real.yaml'))
+    sim = simulator.simulate(world, seed=6, duration=25.0)
+    in_bag = str(tmp_path / 'in.bag')
+    write_bag(sim, in_bag)
+    kw = dict(seed=5, ekf_params=bundled.ekf_sim_params(), mount_args=mount_args(sim),
+              calibration_file=bundled.path('config/calibration_thesis.yaml'))
+    ours, theirs = str(tmp_path / 'ours.bag'), str(tmp_path / 'rosbag.bag')
+    offline.run_bag(in_bag, ours, **kw)
+    offline.run_bag(in_bag, theirs, writer=lambda p: rosbag.Bag(p, 'w'), **kw)
+    with open(ours, 'rb') as a, open(theirs, 'rb') as b:
+        mine, ref = a.read(), b.read()
+    assert len(mine) > 100000 and mine == ref
+    topics = {'/ground_truth/markers'}
+    got = offline._input_messages(in_bag, '/odom', '/ar_detector/ar_markers', topics)
+    via = offline._input_messages_rosbag(in_bag, '/odom', '/ar_detector/ar_markers',
+                                         topics | {'/odom', '/ar_detector/ar_markers'})
+    assert [it[:4] for it in got] == [it[:4] for it in via] and len(got) > 1000
+    for a, b in zip(got, via):
+        if a[3] == '/odom':
+            assert (a[4].stamp, a[4].v, a[4].w, a[4].pose) == (b[4].stamp, b[4].v, b[4].w,
+                                                               b[4].pose)
+            assert a[4].raw[:3] == b[4].raw[:3]
+        else:
+            assert serialized(a[4]) == serialized(b[4])
 
 
 def records(path, topic):
