@@ -300,16 +300,16 @@ def read_bag(path):
         chunk_pos.append(struct.unpack('<Q', h['chunk_pos'])[0])
     entries = dict((c.id, []) for c in conns)
     for cpos in chunk_pos:
-        h, a, b, pos = _record(buf, cpos)
+        h, a, _, pos = _record(buf, cpos)
         if h.get('compression') != b'none':
             return None
-        _chunk_entries(buf, h, a, b, pos, entries)
+        _chunk_entries(buf, a, pos, entries)
     return buf, [c for c in conns if entries[c.id]], entries
 
 
-def _chunk_entries(buf, chunk_head, a, b, pos, entries):
-    """The index records after the chunk ``buf[a:b]`` (starting at ``pos``) into
-    ``entries``: each message's time and data span."""
+def _chunk_entries(buf, a, pos, entries):
+    """The index records after the chunk whose data start at ``a`` (the records starting
+    at ``pos``) into ``entries``: each message's time and data span."""
     while pos < len(buf):
         (hlen,) = _U32.unpack_from(buf, pos)
         h = _fields(buf, pos + 4, pos + 4 + hlen)

@@ -22,6 +22,13 @@ message's stamp plus the EKF's ``odom_delay`` (0 but for command-driven robots s
 MRCLAM's, where the pose after a command stamped ``t`` is the pose at ``t + odom_delay``);
 ``turtlebotEKF.py`` stamps its poses the same way.
 
+Reading and writing: the input is read by :mod:`bag_format` (the index merged in
+``rosbag``'s order, odometry fields read from the bytes, the other topics deserialized with
+the installed or bag-generated classes; compressed, encrypted or unindexed bags by rosbag),
+the output written by :class:`bag_format.BagWriter`, which writes the file ``rosbag.Bag``
+would write, byte for byte; ``/odom`` is copied as read, ``/odomNoise`` and
+``/turtlebotEKF/pose`` are packed with ``struct`` (``nodes.messages``' ``*_bytes``).
+
 Smoothing (``smooth=True``, ``run_offline --smooth``): the EKF records its inputs and, at the
 end of the bag, :meth:`core.pipeline.EkfSlamPipeline.smooth` re-estimates the whole run; the
 output bag gets ``/turtlebotEKF/pose_smoothed`` (nav_msgs/Odometry, one per
