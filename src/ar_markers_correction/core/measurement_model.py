@@ -35,9 +35,13 @@ class BaseFrameCovariance(object):
     def __call__(self, cov, xy=None):
         """R (2, 2) of a sighting with the corrector's covariance ``cov`` (2, 2) at the
         base-frame position ``xy`` (2,)."""
-        cov = np.asarray(cov, dtype=float) * self.scale2
-        cov = 0.5 * (cov + cov.T)
-        return cov + np.diag(np.maximum(self.floor2 - np.diag(cov), 0.0))
+        k, f = self.scale2, self.floor2
+        a, b, c, d = np.asarray(cov, dtype=float).reshape(4).tolist()   # (2, 2), checked
+        a, b, c, d = a * k, b * k, c * k, d * k           # the numbers of the array form:
+        a, b, d = 0.5 * (a + a), 0.5 * (b + c), 0.5 * (d + d)        # s² C, symmetrized,
+        ra, rd = f - a, f - d                                          # floored
+        return np.array([[a + (ra if ra > 0.0 else 0.0), b],
+                         [b, d + (rd if rd > 0.0 else 0.0)]])
 
 
 class RayCovariance(BaseFrameCovariance):

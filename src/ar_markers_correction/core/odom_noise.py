@@ -265,8 +265,8 @@ class OdomNoiseInjector(object):
 
     def add_noise(self, v, w):
         """Draw ``(v~, w~)``: ``v + sigma_v n1``, ``w + sigma_w n2`` with n ~ N(0, I)."""
-        n = self._rng.standard_normal(2)
-        return v + self.sigma_v * float(n[0]), w + self.sigma_w * float(n[1])
+        n0, n1 = self._rng.standard_normal(2).tolist()
+        return v + self.sigma_v * n0, w + self.sigma_w * n1
 
     def step(self, stamp, v, w):
         """Process one odometry message.
@@ -398,7 +398,6 @@ class NoisyOdometry(object):
         c, s = math.cos(oyaw), math.sin(oyaw)
         out = np.array([ox + c * step.x - s * step.y, oy + s * step.x + c * step.y,
                         wrap_angle(oyaw + step.yaw)])
-        J = (c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
-        cov = mat3.sandwich(J, step.covariance.ravel().tolist())
+        cov = mat3.sandwich_rot(c, s, 1.0, step.covariance.ravel().tolist())  # J = Rot(oyaw)
         return (Status.RESET if step.reset else Status.OK), step, out, \
             np.array(cov).reshape(3, 3)

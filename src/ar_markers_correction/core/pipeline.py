@@ -539,7 +539,8 @@ class EkfSlamPipeline(object):
 
     def pose_floats(self):
         """:meth:`pose` as tuples of Python floats (3, and 9 row-major), or None."""
-        robot = self._robot()
+        robot = self._robot() if self.localizer is not None else (
+            self.slam.x[:3].tolist(), self.slam.P[:3, :3].ravel().tolist())
         if robot is None:
             return None
         x, P = robot

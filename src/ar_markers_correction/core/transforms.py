@@ -76,7 +76,7 @@ def se2_compose_covariance(a, Pa, b, Pb):
 
 def _nine(m):
     """A 3 x 3 matrix (or 9 numbers, row-major) as 9 Python floats, row-major."""
-    if type(m) is tuple and len(m) == 9:
+    if (type(m) is tuple or type(m) is list) and len(m) == 9:
         return m
     if type(m) is np.ndarray and m.dtype == np.float64 and m.size == 9:
         return m.ravel().tolist()

@@ -154,12 +154,11 @@ class BagWriter(object):
         info = self._info
         index.append((ns, secs, nsecs, self._size))
         if ns > info[2]:
-            info[2:5:2] = ns, (secs, nsecs)
+            info[2], info[4] = ns, (secs, nsecs)
         elif ns < info[1]:
-            info[1:4:2] = ns, (secs, nsecs)
+            info[1], info[3] = ns, (secs, nsecs)
         rec = conn.prefix + _TIME_LEN.pack(secs, nsecs, len(data))
-        self._chunk.append(rec)
-        self._chunk.append(data)
+        self._chunk += (rec, data)
         self._size += len(rec) + len(data)
         if self._size > self.chunk_threshold:
             self._close_chunk()
