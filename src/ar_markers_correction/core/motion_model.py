@@ -13,7 +13,7 @@ import numpy as np
 
 from ar_markers_correction.core.options import OptionTable, option
 from ar_markers_correction.core.rewind import clone
-from ar_markers_correction.filters.float_state import FloatState
+from ar_markers_correction.filters.float_state import FloatState, floats_of
 
 OPTIONS = OptionTable('motion model', [
     option('velocity_P0', 0.05, 'initial variance of the velocity filter, (m/s)² and (rad/s)²',
@@ -182,8 +182,8 @@ class MotionModel(object):
     def piece(self, start, end):
         """The piece ``(start, end, filtered twist (3,), extra)`` to integrate now
         (``extra``: what its noise depends on besides the piece, for the history)."""
-        floats = getattr(self.velocity, 'floats', None)
-        v = floats()[0] if floats is not None else self.velocity.get_x()
+        floats = floats_of(self.velocity)
+        v = floats[0] if floats is not None else self.velocity.get_x()
         return (start, end, v, self.noise.extra())
 
     def integrate_piece(self, integ, a, b, v, extra=None):
@@ -218,8 +218,8 @@ class MotionModel(object):
 
     def estimate_floats(self):
         """:meth:`estimate` as tuples of Python floats (3 and 9, row-major)."""
-        floats = getattr(self.velocity, 'floats', None)
+        floats = floats_of(self.velocity)
         if floats is not None:
-            return floats()
+            return floats
         x, P = self.estimate()
         return tuple(np.ravel(x).tolist()), tuple(np.ravel(P).tolist())

@@ -27,6 +27,7 @@ import numpy as np
 
 from ar_markers_correction.filters import TurtlebotEkfSlam, TurtlebotVelocityEkf, VelocityIntegrator
 from ar_markers_correction.filters.ekf import GATED
+from ar_markers_correction.filters.float_state import floats_of
 from ar_markers_correction.filters.invariant_slam import InvariantEkfSlam
 from ar_markers_correction.core import (landmark_init, localization, lost_robot,
                                         measurement_model, motion_model, plausibility, rewind,
@@ -539,15 +540,14 @@ class EkfSlamPipeline(object):
 
     def pose_floats(self):
         """:meth:`pose` as tuples of Python floats (3, and 9 row-major), or None."""
-        robot = self._robot() if self.localizer is not None else (
-            self.slam.x[:3].tolist(), self.slam.P[:3, :3].ravel().tolist())
+        robot = self._robot()          # get_x / get_P: a student's filter may override them
         if robot is None:
             return None
         x, P = robot
         integ = self.timeline.integrator
-        floats = getattr(integ, 'floats', None)
+        floats = floats_of(integ)
         return se2_compose_covariance(
-            x, P, *(floats() if floats is not None else (integ.get_x(), integ.get_P())))
+            x, P, *(floats if floats is not None else (integ.get_x(), integ.get_P())))
 
     def _robot(self):
         """The filter's robot pose and covariance at its last step, or None (lost)."""

@@ -24,6 +24,7 @@ from ar_markers_correction.core.history import NoHistory
 from ar_markers_correction.core.options import OptionTable, option
 from ar_markers_correction.core.outcomes import Status
 from ar_markers_correction.core.rewind import clone
+from ar_markers_correction.filters.float_state import floats_of
 
 OPTIONS = OptionTable('timing', [
     option('reset_jump', 1.0, 's, odometry jumping backwards by more than this resets the filter',
@@ -121,11 +122,11 @@ class Timeline(object):
         """Keep the increment's state after the segment just integrated into ``integ`` (for
         :meth:`increment_to`); without a :class:`float_state.FloatState` increment, none."""
         if self._after is not None:
-            floats = getattr(integ, 'floats', None)
+            floats = None if integ is None else floats_of(integ)
             if floats is None:
                 self._after = None
             else:
-                self._after.append(floats())
+                self._after.append(floats)
 
     # -- saved states (:mod:`rewind`) ----------------------------------------------------
     def checkpoint(self):

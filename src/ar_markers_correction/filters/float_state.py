@@ -16,6 +16,17 @@ arrays only when someone reads :attr:`x` or :attr:`P`:
 import numpy as np
 
 
+def floats_of(filt):
+    """``filt.floats()`` when ``filt`` is a :class:`FloatState` whose ``get_x`` / ``get_P``
+    are :class:`FloatState`'s (what they would give, without arrays), else None (a
+    student's subclass may change what they return: the caller uses them)."""
+    cls = type(filt)
+    if isinstance(filt, FloatState) and cls.get_x is FloatState.get_x \
+            and cls.get_P is FloatState.get_P:
+        return filt.floats()
+    return None
+
+
 def _as_floats(value):
     """A state array (any array_like) as a tuple of Python floats, row-major."""
     if type(value) is np.ndarray:
