@@ -27,6 +27,7 @@ import numpy as np
 
 from ar_markers_correction.filters import TurtlebotEkfSlam, TurtlebotVelocityEkf, VelocityIntegrator
 from ar_markers_correction.filters.ekf import GATED
+from ar_markers_correction.filters.float_state import floats_of
 from ar_markers_correction.filters.invariant_slam import InvariantEkfSlam
 from ar_markers_correction.core import (landmark_init, localization, lost_robot,
                                         measurement_model, motion_model, plausibility, rewind,
@@ -37,8 +38,7 @@ from ar_markers_correction.core.options import OptionTable, combine, option
 from ar_markers_correction.core.outcomes import FrameResult, OdomResult, Status
 from ar_markers_correction.core.smoother import SmoothedRun, solve as solve_smoothing
 from ar_markers_correction.core.smoother_problem import build_problem
-from ar_markers_correction.core.transforms import (se2_compose, se2_compose_jacobians,
-                                                   se2_transform_point)
+from ar_markers_correction.core.transforms import se2_compose_covariance, se2_transform_point
 
 SLAM_OPTIONS = OptionTable('EKF-SLAM', [
     option('initial_pose', [0.0, 0.0, 0.0], 'x (m), y (m), yaw (rad) of the start in the map frame',
@@ -246,7 +246,7 @@ class EkfSlamPipeline(object):
             FUTURE) and ``applied``, the queued marker frames this message released.
         """
         twist = self.motion.scaled(twist)
-        if not (np.all(np.isfinite(twist)) and math.isfinite(stamp)):
+        if not (all(map(math.isfinite, twist.ravel().tolist())) and math.isfinite(stamp)):
             self._counters['odom_non_finite'] += 1
             return OdomResult(Status.NON_FINITE, ())
         stamp = stamp + self.motion.delay
@@ -535,16 +535,19 @@ class EkfSlamPipeline(object):
             propagated through the composition Jacobians); None in localization mode while
             the robot is not localized (:meth:`localized`).
         """
-        robot = self._robot()
+        out = self.pose_floats()
+        return None if out is None else (np.array(out[0]), np.array(out[1]).reshape(3, 3))
+
+    def pose_floats(self):
+        """:meth:`pose` as tuples of Python floats (3, and 9 row-major), or None."""
+        robot = self._robot()          # get_x / get_P: a student's filter may override them
         if robot is None:
             return None
         x, P = robot
-        inc = self.timeline.integrator.get_x()
-        Pinc = self.timeline.integrator.get_P()
-        ja, jb = se2_compose_jacobians(x, inc)
-        pose = se2_compose(x, inc)
-        cov = ja.dot(P).dot(ja.T) + jb.dot(Pinc).dot(jb.T)
-        return pose, 0.5 * (cov + cov.T)
+        integ = self.timeline.integrator
+        floats = floats_of(integ)
+        return se2_compose_covariance(
+            x, P, *(floats if floats is not None else (integ.get_x(), integ.get_P())))
 
     def _robot(self):
         """The filter's robot pose and covariance at its last step, or None (lost)."""

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 
+from ar_markers_correction.filters import mat3
 from ar_markers_correction.filters.angles import wrap_angle
 from ar_markers_correction.filters.gating import chi2_threshold
 
@@ -56,6 +57,32 @@ def se2_compose_jacobians(a, b):
     return ja, jb
 
 
+def se2_compose_covariance(a, Pa, b, Pb):
+    """``a ⊕ b`` of two independent uncertain SE(2) poses and its covariance ``J_a Pa J_aᵀ +
+    J_b Pb J_bᵀ`` (:func:`se2_compose_jacobians`, symmetrized), in Python floats.
+
+    ``a``, ``b``: 3 numbers; ``Pa``, ``Pb``: their covariances (3 x 3, or 9 row-major).
+    Returns ``(pose, cov)`` as tuples (3 and 9, row-major).
+    """
+    ax, ay, ath = [float(v) for v in a]
+    bx, by, bth = [float(v) for v in b]
+    c, s = math.cos(ath), math.sin(ath)
+    pose = (ax + c * bx - s * by, ay + s * bx + c * by, float(wrap_angle(ath + bth)))
+    # J_a = [[1, 0, -s bx - c by], [0, 1, c bx - s by], [0, 0, 1]], J_b = Rot(ath) + 1
+    return pose, mat3.symmetric_sum(mat3.sandwich_shear(-s * bx - c * by, c * bx - s * by,
+                                                        _nine(Pa)),
+                                    mat3.sandwich_rot(c, s, 1.0, _nine(Pb)))
+
+
+def _nine(m):
+    """A 3 x 3 matrix (or 9 numbers, row-major) as 9 Python floats, row-major."""
+    if (type(m) is tuple or type(m) is list) and len(m) == 9:
+        return m
+    if type(m) is np.ndarray and m.dtype == np.float64 and m.size == 9:
+        return m.ravel().tolist()
+    return np.asarray(m, dtype=float).reshape(9).tolist()
+
+
 def se2_inverse(a):
     """Inverse ``⊖a`` of an SE(2) pose."""
     c, s = math.cos(a[2]), math.sin(a[2])
@@ -94,14 +121,14 @@ def planar_covariance_6x6(cov3, fixed_variance=1e-9):
     layout of geometry_msgs' PoseWithCovariance / TwistWithCovariance) from a (3, 3)
     covariance of ``(x, y, yaw)``: indices 0, 1, 5; ``z``, roll and pitch, fixed by the planar
     model, get ``fixed_variance`` (0 for a covariance that has no such entries)."""
-    c = np.asarray(cov3, dtype=float).reshape(3, 3).tolist()
+    c00, c01, c02, c10, c11, c12, c20, c21, c22 = _nine(cov3)
     f = float(fixed_variance)
-    return [c[0][0], c[0][1], 0.0, 0.0, 0.0, c[0][2],
-            c[1][0], c[1][1], 0.0, 0.0, 0.0, c[1][2],
+    return [c00, c01, 0.0, 0.0, 0.0, c02,
+            c10, c11, 0.0, 0.0, 0.0, c12,
             0.0, 0.0, f, 0.0, 0.0, 0.0,
             0.0, 0.0, 0.0, f, 0.0, 0.0,
             0.0, 0.0, 0.0, 0.0, f, 0.0,
-            c[2][0], c[2][1], 0.0, 0.0, 0.0, c[2][2]]
+            c20, c21, 0.0, 0.0, 0.0, c22]
 
 
 def ellipse_points(mean, cov, probability=0.95, n=36):

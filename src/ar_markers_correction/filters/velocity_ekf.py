@@ -17,9 +17,10 @@ import math
 import numpy as np
 
 from .ekf import (ACCEPTED, GATED, NON_FINITE, PREDICTION_NON_FINITE, ExtendedKalmanFilter,
-                  _all_finite, _as_square, _as_vector, _eye, _quiet, _symmetrize)
+                  _as_square, _as_vector, _eye)
+from .float_state import FloatState
 from .gating import GateDecision
-from .mat3 import IDENTITY, add, apply, mul, sandwich, symmetrize
+from .mat3 import IDENTITY, add, apply, mul, propagate, symmetrize
 
 STATE_DIM = 3
 #: The hooks :meth:`TurtlebotVelocityEkf.prediction` and ``update`` write out.
@@ -30,7 +31,7 @@ _MODEL_HOOKS = ('calculate_f', 'calculate_A', 'calculate_B', 'calculate_W', 'cal
 _OWN_MODEL = {}
 
 
-class TurtlebotVelocityEkf(ExtendedKalmanFilter):
+class TurtlebotVelocityEkf(FloatState, ExtendedKalmanFilter):
     """Class to estimate the Turtlebot linear and angular velocities.
 
     Parameters
@@ -64,6 +65,9 @@ class TurtlebotVelocityEkf(ExtendedKalmanFilter):
     def prediction(self, inc_t=0.0, u=None, Q=None):
         """:meth:`ExtendedKalmanFilter.prediction` with ``A = I``, ``W = t I`` written out:
         ``x`` unchanged, ``P <- P + t Q t`` (the generic products' numbers exactly)."""
+        nine = type(Q) is tuple and len(Q) == 9          # the pipeline's floats, row-major
+        if nine and not self._own_model():
+            Q = np.array(Q, dtype=float).reshape(STATE_DIM, STATE_DIM)
         if not self._own_model():
             return ExtendedKalmanFilter.prediction(self, inc_t, u, Q)
         inc_t = float(inc_t)
@@ -71,14 +75,17 @@ class TurtlebotVelocityEkf(ExtendedKalmanFilter):
             raise ValueError('inc_t must be >= 0 s, got %r' % inc_t)
         if Q is None:
             raise ValueError('prediction needs the process noise covariance Q')
-        Q = _as_square(Q, 'Q', STATE_DIM)
-        with _quiet():
-            P_new = _symmetrize(self.P + (Q * inc_t) * inc_t)
-        if not _all_finite(P_new):
+        q = Q if nine else _as_square(Q, 'Q', STATE_DIM).ravel().tolist()
+        x, P = self.floats()
+        if len(x) != STATE_DIM:
+            return ExtendedKalmanFilter.prediction(
+                self, inc_t, u, np.array(q, dtype=float).reshape(STATE_DIM, STATE_DIM))
+        M = [p + (v * inc_t) * inc_t for p, v in zip(P, q)]
+        P_new = tuple(symmetrize(M))
+        if not all(map(math.isfinite, P_new)):
             self.counts[PREDICTION_NON_FINITE] += 1
             return False
-        self.x = self.x.copy()
-        self.P = P_new
+        self.set_floats(x, P_new)
         return True
 
     def update(self, y, R, s=None):
@@ -91,10 +98,10 @@ class TurtlebotVelocityEkf(ExtendedKalmanFilter):
         """
         if not self._own_model() or self.innovation_angle is not None:
             return ExtendedKalmanFilter.update(self, y, R, s)
-        y = _as_vector(y, 'y', STATE_DIM).tolist()
-        r = _as_square(R, 'R', STATE_DIM).ravel().tolist()
-        x, P = self.x.tolist(), self.P.ravel().tolist()
-        z = [a - b for a, b in zip(y, x)]
+        yl = _floats(y, STATE_DIM) or _as_vector(y, 'y', STATE_DIM).tolist()
+        r = _floats(R, STATE_DIM * STATE_DIM) or _as_square(R, 'R', STATE_DIM).ravel().tolist()
+        x, P = self.floats()
+        z = [a - b for a, b in zip(yl, x)]
         Z = symmetrize(add(P, r))
         thr = self._threshold(STATE_DIM)
         if not all(map(math.isfinite, z + Z)):
@@ -110,13 +117,13 @@ class TurtlebotVelocityEkf(ExtendedKalmanFilter):
         if not accepted:
             return self._record(decision)
         K = mul(P, Zi)
-        x_new = self._wrap_state(np.array(add(x, apply(K, z))))
-        I_K = [a - k for a, k in zip(IDENTITY, K)]
-        P_new = symmetrize(add(sandwich(I_K, P), sandwich(K, r)))
-        if not all(map(math.isfinite, x_new.tolist() + P_new)):
+        x_new = add(x, apply(K, z))
+        if self.normalize_angle.any():
+            x_new = self._wrap_state(np.array(x_new)).tolist()
+        P_new = propagate([a - k for a, k in zip(IDENTITY, K)], P, K, r)
+        if not all(map(math.isfinite, x_new + list(P_new))):
             return self._record(decision._replace(accepted=False, reason=NON_FINITE))
-        self.x = x_new
-        self.P = np.array(P_new).reshape(STATE_DIM, STATE_DIM)
+        self.set_floats(tuple(x_new), P_new)
         return self._record(decision)
 
     def calculate_f(self, inc_t=0.0, u=None):
@@ -142,6 +149,15 @@ class TurtlebotVelocityEkf(ExtendedKalmanFilter):
     def calculate_H(self, s=None):
         """``H = dh/dx = I``, shape (3, 3)."""
         return _eye(STATE_DIM).copy()
+
+
+def _floats(a, n):
+    """The float64 array ``a`` of ``n`` entries (a (3,) vector, a (3, 3) matrix) as a list
+    of Python floats, row-major; None for anything else (the caller checks it)."""
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.size == n and (
+            a.shape == (n,) if n == STATE_DIM else a.shape == (STATE_DIM, STATE_DIM)):
+        return a.ravel().tolist()
+    return None
 
 
 def _dot(a, b):

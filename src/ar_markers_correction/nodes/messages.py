@@ -10,7 +10,6 @@ truth odometry, tf, detections and true marker map.
 import struct
 
 import numpy as np
-import rospy
 from geometry_msgs.msg import Point, PoseStamped, PoseWithCovarianceStamped, TransformStamped
 from nav_msgs.msg import Odometry, Path
 from tf2_msgs.msg import TFMessage
@@ -46,7 +45,7 @@ def _noisy_fields(pose, cov, v, w, twist_cov):
     """The 85 doubles of :func:`noisy_odometry_msg` after its header."""
     return ([float(pose[0]), float(pose[1]), 0.0] + list(yaw_to_quaternion(pose[2]))
             + planar_covariance_6x6(cov, 0.0) + [float(v), 0.0, 0.0, 0.0, 0.0, float(w)]
-            + [float(c) for c in twist_cov])
+            + (list(twist_cov) if type(twist_cov) is tuple else [float(c) for c in twist_cov]))
 
 
 def _fill_odometry(msg, stamp, frame, child_frame, f):
@@ -265,6 +264,7 @@ TRUTH_SIGMA = 1e-4  # m / rad: nominal covariance of the ground truth in /odom
 
 def sim_stamp(t):
     """rospy.Time of the run time ``t`` (s)."""
+    import rospy         # here: the offline runner, which needs no rospy, imports this module
     return rospy.Time.from_sec(SIM_T0 + float(t))
 
 
