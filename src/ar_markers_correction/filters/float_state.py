@@ -27,6 +27,20 @@ def floats_of(filt):
     return None
 
 
+_OWN_HOOKS = {}
+
+
+def own_hooks(cls, base, hooks):
+    """True when ``cls`` keeps every model hook named in ``hooks`` of ``base`` (the fast,
+    written-out steps are then valid; a subclass' own hooks take the generic path of
+    :class:`ekf.ExtendedKalmanFilter`). Cached per (class, base)."""
+    key = (cls, base)
+    own = _OWN_HOOKS.get(key)
+    if own is None:
+        own = _OWN_HOOKS[key] = all(getattr(cls, n) is getattr(base, n) for n in hooks)
+    return own
+
+
 def _as_floats(value):
     """A state array (any array_like) as a tuple of Python floats, row-major."""
     if type(value) is np.ndarray:

@@ -34,15 +34,13 @@ import numpy as np
 
 from .angles import wrap_angle
 from .ekf import ExtendedKalmanFilter, PREDICTION_NON_FINITE, _as_square
-from .float_state import FloatState
+from .float_state import FloatState, own_hooks
 from .mat3 import sandwich_rot, sandwich_shear, symmetric_sum
 
 STATE_DIM = 3
 #: The hooks :meth:`VelocityIntegrator.prediction` writes out.
 _MODEL_HOOKS = ('calculate_f', 'calculate_A', 'calculate_B', 'calculate_W', '_wrap_state',
                 '_input')
-#: class -> whether its hooks are all VelocityIntegrator's
-_OWN_MODEL = {}
 #: Initial (and reset) covariance of the increment, as in the thesis.
 DEFAULT_P0_SCALE = 0.001
 
@@ -87,12 +85,7 @@ class VelocityIntegrator(FloatState, ExtendedKalmanFilter):
     def _own_model(self):
         """True while the model hooks are this class' (a subclass' own hooks take the
         generic path of :class:`ExtendedKalmanFilter`)."""
-        cls = type(self)
-        own = _OWN_MODEL.get(cls)
-        if own is None:
-            own = _OWN_MODEL[cls] = all(getattr(cls, n) is getattr(VelocityIntegrator, n)
-                                        for n in _MODEL_HOOKS)
-        return own
+        return own_hooks(type(self), VelocityIntegrator, _MODEL_HOOKS)
 
     def prediction(self, inc_t=0.0, u=None, Q=None):
         """:meth:`ExtendedKalmanFilter.prediction` of this model in Python floats.

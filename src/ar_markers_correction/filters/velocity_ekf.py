@@ -18,7 +18,7 @@ import numpy as np
 
 from .ekf import (ACCEPTED, GATED, NON_FINITE, PREDICTION_NON_FINITE, ExtendedKalmanFilter,
                   _as_square, _as_vector, _eye)
-from .float_state import FloatState
+from .float_state import FloatState, own_hooks
 from .gating import GateDecision
 from .mat3 import IDENTITY, add, apply, mul, propagate, symmetrize
 
@@ -27,8 +27,6 @@ STATE_DIM = 3
 _MODEL_HOOKS = ('calculate_f', 'calculate_A', 'calculate_B', 'calculate_W', 'calculate_h',
                 'calculate_H', 'residual', '_wrap_state', '_screen', 'compatibilityTest',
                 '_threshold', '_record')
-#: class -> whether its hooks are all TurtlebotVelocityEkf's
-_OWN_MODEL = {}
 
 
 class TurtlebotVelocityEkf(FloatState, ExtendedKalmanFilter):
@@ -55,12 +53,7 @@ class TurtlebotVelocityEkf(FloatState, ExtendedKalmanFilter):
     def _own_model(self):
         """True while the model hooks are this class' (a subclass' own hooks take the
         generic path of :class:`ExtendedKalmanFilter`)."""
-        cls = type(self)
-        own = _OWN_MODEL.get(cls)
-        if own is None:
-            own = _OWN_MODEL[cls] = all(getattr(cls, n) is getattr(TurtlebotVelocityEkf, n)
-                                        for n in _MODEL_HOOKS)
-        return own
+        return own_hooks(type(self), TurtlebotVelocityEkf, _MODEL_HOOKS)
 
     def prediction(self, inc_t=0.0, u=None, Q=None):
         """:meth:`ExtendedKalmanFilter.prediction` with ``A = I``, ``W = t I`` written out:
