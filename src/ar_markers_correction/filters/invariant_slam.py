@@ -190,13 +190,7 @@ class InvariantEkfSlam(TurtlebotEkfSlam):
         covariance is ``P0 + G H^T``; returns the decision and, when accepted, the new
         ``(x, diag, G, H)`` (else None). ``diag`` is carried unchanged (unused)."""
         H_c, cols = self._H_compact(x, j)           # = H_e T(x)^{-1}, five columns
-        P_cols = P0[:, cols]
-        if G.shape[1]:
-            P_cols += G.dot(H[cols].T)
-        a = P_cols.dot(H_c.T)                      # P H^T, (n, 2)
-        Z = _symmetrize(H_c.dot(a[cols]) + R)      # H P H^T + R
-        z = self.residual(y, self._h_at(x, j))
-        decision = self._screen(z, Z)
+        a, Z, z, decision = self._batch_innovation(x, H_c, cols, P0, G, H, y, R, j)
         if not decision.accepted:
             return decision, None
         K = a.dot(_symmetrize(np.linalg.inv(Z)))

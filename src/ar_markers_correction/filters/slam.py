@@ -512,6 +512,18 @@ class TurtlebotEkfSlam(ExtendedKalmanFilter):
             apply_symmetric_lowrank(self.P, G, H)
         return decisions
 
+    def _batch_innovation(self, x, H_c, cols, P0, G, H, y, R, j):
+        """``(P H^T, S, residual, decision)`` of landmark ``j``'s measurement ``y`` in a
+        batch step, the current covariance being ``P0 + G H^T`` (only its ``cols``
+        columns are formed) and ``H_c`` the compact Jacobian on them."""
+        P_cols = P0[:, cols]
+        if G.shape[1]:
+            P_cols += G.dot(H[cols].T)
+        a = P_cols.dot(H_c.T)                      # P H^T, (n, 2)
+        Z = _symmetrize(H_c.dot(a[cols]) + R)      # H P H^T + R
+        z = self.residual(y, self._h_at(x, j))
+        return a, Z, z, self._screen(z, Z)
+
     def _batch_step(self, x, diag, G, H, P0, y, R, j):
         """One measurement of :meth:`update_batch`.
 
@@ -526,13 +538,7 @@ class TurtlebotEkfSlam(ExtendedKalmanFilter):
             H_c, cols = self._H_compact(x_lin, j)
         else:
             H_c, cols = self._H_compact(x, j)
-        P_cols = P0[:, cols]
-        if G.shape[1]:
-            P_cols += G.dot(H[cols].T)
-        a = P_cols.dot(H_c.T)                      # P H^T, (n, 2)
-        Z = _symmetrize(H_c.dot(a[cols]) + R)      # H P H^T + R
-        z = self.residual(y, self._h_at(x, j))
-        decision = self._screen(z, Z)
+        a, Z, z, decision = self._batch_innovation(x, H_c, cols, P0, G, H, y, R, j)
         if decision.accepted:
             Zinv = _symmetrize(_inv_small(Z))
             K = a.dot(Zinv)
