@@ -223,6 +223,8 @@ class TestRobotMode(unittest.TestCase):
             except (tf2_ros.LookupException, tf2_ros.ConnectivityException,
                     tf2_ros.ExtrapolationException, tf2_ros.TransformException) as err:
                 out = '%s: %s' % (type(err).__name__, err)
+            except rospy.ROSInterruptException:     # the test is over: its node shuts down
+                return
             with self.rec.lock:
                 self.rec.lookups[stamp.to_nsec()] = out
 
@@ -516,8 +518,14 @@ class TestRobotMode(unittest.TestCase):
         wait_until(lambda: any(not m.landmarks for m in self.rec.copy('maps')[n_maps:]), TIMEOUT,
                    'the empty map after ~reset')
         after = self.rec.copy('poses')[n:]
-        wait_until(lambda: len(self.rec.copy('poses')) > n + 3, TIMEOUT, 'poses after ~reset')
-        stamp, msg = self.rec.copy('poses')[n + 3]
+        # the fourth pose after the reset or a later one whose odometry the checker heard (a
+        # loaded machine may lose one of the checker's own /odom messages; the robot is parked)
+
+        def heard():
+            return [(s, m) for s, m in self.rec.copy('poses')[n + 3:]
+                    if self.truth_at(s) is not None]
+        wait_until(heard, TIMEOUT, 'poses after ~reset at heard odometry stamps')
+        stamp, msg = heard()[0]
         np.testing.assert_allclose(pose_of(msg.pose.pose), self.truth_at(stamp), atol=2e-3)
         rospy.loginfo('check_robot: after ~reset: %d poses, pose %s = odometry %s', len(after),
                       np.round(pose_of(msg.pose.pose), 4), np.round(self.truth_at(stamp), 4))
