@@ -468,12 +468,26 @@ class TestRobotMode(unittest.TestCase):
 
     # -- services ----------------------------------------------------------------------
     def check_pose_request(self, send, target, cov, what, check_cov=True):
-        """``send()`` asks for ``target`` with ``cov``; the poses after it must say so (the
-        covariance only right after the request: it grows with the time parked)."""
+        """``send()`` asks for ``target`` with ``cov``; a pose after it must say so, and ten
+        poses later still (the covariance only right after the request: it grows with the
+        time parked)."""
         n = len(self.rec.copy('poses'))
         send()
-        msg = self.poses_after(n, 10)      # parked: later sightings are all gated
-        got, C = pose_of(msg.pose.pose), cov3(msg.pose.covariance)
+
+        def first_there():
+            """Index of the first pose after ``n`` at the target (a loaded machine may still
+            deliver poses from before the request), or None."""
+            for k, (_, m) in enumerate(self.rec.copy('poses')[n:]):
+                p = pose_of(m.pose.pose)
+                if math.hypot(*(p[:2] - target[:2])) < 0.005 and \
+                        abs(wrap(p[2] - target[2])) < 0.005:
+                    return n + k
+            return None
+        wait_until(lambda: first_there() is not None, TIMEOUT, '%s: a pose at the target' % what)
+        k = first_there()
+        C = cov3(self.rec.copy('poses')[k][1].pose.covariance)
+        msg = self.poses_after(k, 10)      # still there: parked, later sightings are all gated
+        got = pose_of(msg.pose.pose)
         rospy.loginfo('check_robot: %s: asked %s, got %s; sigma asked %s, got %s', what,
                       np.round(target, 4), np.round(got, 4), np.round(np.sqrt(np.diag(cov)), 4),
                       np.round(np.sqrt(np.diag(C)), 4))
@@ -517,13 +531,16 @@ class TestRobotMode(unittest.TestCase):
         self.assertTrue(res.success, res.message)
         wait_until(lambda: any(not m.landmarks for m in self.rec.copy('maps')[n_maps:]), TIMEOUT,
                    'the empty map after ~reset')
+        t_reset = [m for m in self.rec.copy('maps')[n_maps:]
+                   if not m.landmarks][0].header.stamp.to_nsec()
         after = self.rec.copy('poses')[n:]
-        # the fourth pose after the reset or a later one whose odometry the checker heard (a
-        # loaded machine may lose one of the checker's own /odom messages; the robot is parked)
+        # a pose of an odometry message published after the reset (stamped later than the
+        # empty map: a loaded machine may still deliver poses from before it) whose odometry
+        # the checker heard (it may lose one of its own /odom messages); the robot is parked
 
         def heard():
-            return [(s, m) for s, m in self.rec.copy('poses')[n + 3:]
-                    if self.truth_at(s) is not None]
+            return [(s, m) for s, m in self.rec.copy('poses')[n:]
+                    if s > t_reset and self.truth_at(s) is not None]
         wait_until(heard, TIMEOUT, 'poses after ~reset at heard odometry stamps')
         stamp, msg = heard()[0]
         np.testing.assert_allclose(pose_of(msg.pose.pose), self.truth_at(stamp), atol=2e-3)
