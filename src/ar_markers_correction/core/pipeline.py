@@ -425,7 +425,7 @@ class EkfSlamPipeline(object):
         for mid, xy, cov in markers:
             xy = np.asarray(xy, dtype=float).reshape(2)
             cov = np.asarray(cov, dtype=float).reshape(2, 2)
-            if not (np.all(np.isfinite(xy)) and np.all(np.isfinite(cov))):
+            if not all(map(math.isfinite, xy.tolist() + cov.ravel().tolist())):
                 self._step_counters['markers_non_finite'] += 1
                 continue
             if not self.sighting_limits.ok(xy, cov):

@@ -185,28 +185,27 @@ class InvariantEkfSlam(TurtlebotEkfSlam):
         """``P_e`` (n, n): the covariance of the invariant error ``xi``."""
         return to_invariant(self.x, self.P)
 
-    def _batch_step(self, x, diag, G, H, P0, y, R, j):
+    def _batch_step(self, x, diag, change, P0, y, R, j):
         """One measurement of :meth:`update_batch` (the inherited loop): the current
-        covariance is ``P0 + G H^T``; returns the decision and, when accepted, the new
-        ``(x, diag, G, H)`` (else None). ``diag`` is carried unchanged (unused)."""
+        covariance is ``P0 + G H^T`` (``change``, a :class:`~.slam.LowRankFactors`); returns
+        the decision and, when accepted, the new ``(x, diag)``, the step's columns appended
+        to ``change`` (else None). ``diag`` is carried unchanged (unused)."""
         H_c, cols = self._H_compact(x, j)           # = H_e T(x)^{-1}, five columns
-        a, Z, z, decision = self._batch_innovation(x, H_c, cols, P0, G, H, y, R, j)
+        a, Z, z, decision = self._batch_innovation(x, H_c, cols, P0, change, y, R, j)
         if not decision.accepted:
             return decision, None
         K = a.dot(_symmetrize(np.linalg.inv(Z)))
         b = a - 0.5 * K.dot(Z)
         delta = K.dot(z)
         x_new = retract(x, delta - retraction_offsets(x) * delta[YAW])
-        G = np.hstack([G, K, b])
-        H = np.hstack([H, -b, -K])
         d = retraction_offsets(x_new) - retraction_offsets(x)
-        q = P0[:, YAW] + G.dot(H[YAW])             # column psi of the Joseph result
+        # column psi of the Joseph result: P0 + G H^T with the columns [K, b] [-b, -K]^T
+        q = P0[:, YAW] + change.row(YAW) - K.dot(b[YAW]) - b.dot(K[YAW])
         e = q + 0.5 * q[YAW] * d
-        G = np.hstack([G, d[:, None], e[:, None]])
-        H = np.hstack([H, e[:, None], d[:, None]])
-        if not _all_finite(x_new, G, H):
+        if not _all_finite(x_new, K, b, d, e):     # (the columns before are finite)
             return decision._replace(accepted=False, reason=NON_FINITE), None
-        return decision, (x_new, diag, G, H)
+        change.append((K, -b), (b, -K), (d, e), (e, d))
+        return decision, (x_new, diag)
 
     def update_batch(self, ys, Rs, ss):
         """Update with several landmarks seen in one frame, in one call: each measurement

@@ -78,11 +78,15 @@ give the same ``x`` and ``P`` up to rounding:
   :func:`apply_symmetric_lowrank` (upper blocks computed, mirrored, so ``P``
   stays exactly symmetric).
 """
+import math
+
 import numpy as np
 
 from .angles import wrap_angle
-from .ekf import (ExtendedKalmanFilter, NON_FINITE, _all_finite, _as_square,
-                  _as_vector, _inv_small, _quiet, _symmetrize)
+from .ekf import (ACCEPTED, ExtendedKalmanFilter, GATED, NON_FINITE, SINGULAR, _all_finite,
+                  _as_square, _as_vector, _inv_small, _quiet, _symmetrize)
+from .float_state import own_hooks
+from .gating import GateDecision
 
 ROBOT_DIM = 3
 LANDMARK_DIM = 2
@@ -90,6 +94,12 @@ DEFAULT_GATE_PROBABILITY = 0.99
 #: Block size (rows) of :func:`apply_symmetric_lowrank`; 128-256 is the sweet
 #: spot for a 2003 x 2003 ``P`` on a 2-core machine.
 LOWRANK_BLOCK = 192
+#: The hooks :meth:`TurtlebotEkfSlam._gate_floats` writes out: a subclass' own take the
+#: generic path (its residual, its gate).
+_GATE_HOOKS = ('residual', 'compatibilityTest', '_screen', '_threshold', '_h_at',
+               '_bearing_floats')
+#: Columns of ``G H^T`` one measurement of a batch adds at most (the invariant filter's).
+BATCH_COLUMNS = 6
 AUGMENTATION_NON_FINITE = 'augmentation_non_finite'
 
 
@@ -127,6 +137,67 @@ def apply_symmetric_lowrank(P, G, H, block=LOWRANK_BLOCK):
             upper = P[rows, cols]
             upper += G[rows].dot(H[cols].T)
             P[cols, rows] = upper.T
+
+
+class LowRankFactors(object):
+    """The factors ``G``, ``H`` (n, r) of a covariance change ``G H^T`` that grows a few
+    columns at a time (:meth:`TurtlebotEkfSlam.update_batch`).
+
+    The columns are stored as the rows of preallocated ``(capacity, n)`` arrays (doubled
+    when full), so appending costs the new columns only, where ``np.hstack`` copied the
+    old ones every time (``O(n r)`` per measurement, ``O(n k^2)`` per frame of ``k``).
+    ``G`` and ``H`` are views, valid until the next :meth:`append`.
+    """
+
+    __slots__ = ('_gt', '_ht', 'rank')
+
+    def __init__(self, n, capacity=8):
+        capacity = max(int(capacity), 1)
+        self._gt = np.empty((capacity, n))
+        self._ht = np.empty((capacity, n))
+        self.rank = 0
+
+    @property
+    def G(self):
+        return self._gt[:self.rank].T
+
+    @property
+    def H(self):
+        return self._ht[:self.rank].T
+
+    def append(self, *pairs):
+        """Append columns: each pair ``(g, h)`` is a column (n,) or a block (n, k) of
+        ``G`` and the same of ``H``."""
+        for g, h in pairs:
+            k = 1 if g.ndim == 1 else g.shape[1]
+            end = self.rank + k
+            if end > self._gt.shape[0]:
+                self._grow(end)
+            self._gt[self.rank:end] = g.T
+            self._ht[self.rank:end] = h.T
+            self.rank = end
+
+    def _grow(self, needed):
+        capacity = max(needed, 2 * self._gt.shape[0])
+        for name in ('_gt', '_ht'):
+            old = getattr(self, name)
+            new = np.empty((capacity, old.shape[1]))
+            new[:self.rank] = old[:self.rank]
+            setattr(self, name, new)
+
+    def times(self, rows, v):
+        """``G (H[rows]^T v)``, shape (n,) or (n, m): the change's columns ``rows`` times
+        ``v`` (len(rows),) or (len(rows), m), without forming those columns; None while
+        empty."""
+        if not self.rank:
+            return None
+        return self._gt[:self.rank].T.dot(self._ht[:self.rank, rows].dot(v))
+
+    def row(self, i):
+        """Row (= column) ``i`` of ``G H^T``, shape (n,); zeros while empty."""
+        if not self.rank:
+            return np.zeros(self._gt.shape[1])
+        return self._gt[:self.rank].T.dot(self._ht[:self.rank, i])
 
 
 class TurtlebotEkfSlam(ExtendedKalmanFilter):
@@ -259,11 +330,17 @@ class TurtlebotEkfSlam(ExtendedKalmanFilter):
         return W
 
     # ------------------------------------------------------------- observation
+    @staticmethod
+    def _bearing_floats(x, j):
+        """``(cos psi, sin psi, dlx, dly)`` of the landmark at state index ``j`` at ``x``,
+        Python floats."""
+        psi = float(x[2])
+        return math.cos(psi), math.sin(psi), float(x[j]) - float(x[0]), \
+            float(x[j + 1]) - float(x[1])
+
     def _h_at(self, x, j):
         """``h`` of the landmark at state index ``j``, evaluated at ``x``."""
-        c, sn = np.cos(x[2]), np.sin(x[2])
-        dlx = x[j] - x[0]
-        dly = x[j + 1] - x[1]
+        c, sn, dlx, dly = self._bearing_floats(x, j)
         return np.array([c * dlx + sn * dly, -sn * dlx + c * dly])
 
     def _H_compact(self, x, j):
@@ -275,9 +352,7 @@ class TurtlebotEkfSlam(ExtendedKalmanFilter):
             Columns ``0, 1, 2, j, j+1`` of ``H``.
         cols : list of int, length 5
         """
-        c, sn = np.cos(x[2]), np.sin(x[2])
-        dlx = x[j] - x[0]
-        dly = x[j + 1] - x[1]
+        c, sn, dlx, dly = self._bearing_floats(x, j)
         H_c = np.array([[-c, -sn, -sn * dlx + c * dly, c, sn],
                         [sn, -c, -c * dlx - sn * dly, -sn, c]])
         return H_c, [0, 1, 2, j, j + 1]
@@ -497,39 +572,68 @@ class TurtlebotEkfSlam(ExtendedKalmanFilter):
 
         P0 = self.P
         x = self.x.copy()
-        n = x.shape[0]
-        G = np.zeros((n, 0))
-        H = np.zeros((n, 0))
+        change = LowRankFactors(x.shape[0], BATCH_COLUMNS * len(ys))
         decisions = []
         for y, R, j in zip(ys, Rs, offsets):
             with _quiet():
-                decision, step = self._batch_step(x, diag, G, H, P0, y, R, j)
+                decision, step = self._batch_step(x, diag, change, P0, y, R, j)
             if step is not None:
-                x, diag, G, H = step
+                x, diag = step
             decisions.append(self._record(decision))
-        if G.shape[1]:
+        if change.rank:
             self.x = x
-            apply_symmetric_lowrank(self.P, G, H)
+            apply_symmetric_lowrank(self.P, change.G, change.H)
         return decisions
 
-    def _batch_innovation(self, x, H_c, cols, P0, G, H, y, R, j):
+    def _batch_innovation(self, x, H_c, cols, P0, change, y, R, j):
         """``(P H^T, S, residual, decision)`` of landmark ``j``'s measurement ``y`` in a
-        batch step, the current covariance being ``P0 + G H^T`` (only its ``cols``
-        columns are formed) and ``H_c`` the compact Jacobian on them."""
-        P_cols = P0[:, cols]
-        if G.shape[1]:
-            P_cols += G.dot(H[cols].T)
-        a = P_cols.dot(H_c.T)                      # P H^T, (n, 2)
+        batch step, the current covariance being ``P0 + G H^T`` (``change``, a
+        :class:`LowRankFactors`; only its ``cols`` columns are used) and ``H_c`` the compact
+        Jacobian on them. With the library's own residual and gate (:data:`_GATE_HOOKS`,
+        no ``innovation_angle``) the 2 x 2 part is written out in floats
+        (:meth:`_gate_floats`: the same decisions and numbers, to rounding)."""
+        Ht = H_c.T
+        a = P0[:, cols].dot(Ht)                    # P H^T, (n, 2)
+        more = change.times(cols, Ht)
+        if more is not None:
+            a += more
+        if self.innovation_angle is None and own_hooks(type(self), TurtlebotEkfSlam,
+                                                       _GATE_HOOKS):
+            return (a,) + self._gate_floats(x, H_c.dot(a[cols]) + R, y, j)
         Z = _symmetrize(H_c.dot(a[cols]) + R)      # H P H^T + R
         z = self.residual(y, self._h_at(x, j))
         return a, Z, z, self._screen(z, Z)
 
-    def _batch_step(self, x, diag, G, H, P0, y, R, j):
+    def _gate_floats(self, x, HPHt_R, y, j):
+        """``(Z, z, decision)`` of :meth:`_screen` / :meth:`compatibilityTest` for the
+        innovation covariance ``HPHt_R`` (2, 2, symmetrized here) and the residual of
+        ``y`` at landmark ``j``, in Python floats (positive definite: ``Z00 > 0`` and
+        ``det > 0``; ``d^2`` by the closed-form inverse)."""
+        (p, q), (r, t) = HPHt_R.tolist()
+        q = 0.5 * (q + r)
+        c, sn, dlx, dly = self._bearing_floats(x, j)
+        y0, y1 = y.tolist()
+        z0, z1 = y0 - (c * dlx + sn * dly), y1 - (-sn * dlx + c * dly)
+        Z, z = np.array([[p, q], [q, t]]), np.array([z0, z1])
+        thr = self._threshold(LANDMARK_DIM)
+        det = p * t - q * q
+        if not all(map(math.isfinite, (z0, z1, p, q, t))):
+            return Z, z, GateDecision(False, float('nan'), thr, LANDMARK_DIM, NON_FINITE)
+        if not (p > 0.0 and det > 0.0 and math.isfinite(det)):
+            return Z, z, GateDecision(False, float('nan'), thr, LANDMARK_DIM, SINGULAR)
+        d2 = (t * z0 * z0 - 2.0 * q * z0 * z1 + p * z1 * z1) / det
+        if not math.isfinite(d2):
+            return Z, z, GateDecision(False, d2, thr, LANDMARK_DIM, NON_FINITE)
+        accepted = d2 < thr
+        return Z, z, GateDecision(accepted, d2, thr, LANDMARK_DIM,
+                                  ACCEPTED if accepted else GATED)
+
+    def _batch_step(self, x, diag, change, P0, y, R, j):
         """One measurement of :meth:`update_batch`.
 
-        The current covariance is ``P0 + G H^T`` (its diagonal: ``diag``).
-        Returns the decision and, when accepted, the new ``(x, diag, G, H)``
-        (else None).
+        The current covariance is ``P0 + G H^T`` (``change``, a :class:`LowRankFactors`;
+        its diagonal: ``diag``). Returns the decision and, when accepted, the new
+        ``(x, diag)``, the step's columns appended to ``change`` (else None).
         """
         if self.first_estimate_jacobians and j in self._first:
             x_lin = x.copy()
@@ -538,7 +642,7 @@ class TurtlebotEkfSlam(ExtendedKalmanFilter):
             H_c, cols = self._H_compact(x_lin, j)
         else:
             H_c, cols = self._H_compact(x, j)
-        a, Z, z, decision = self._batch_innovation(x, H_c, cols, P0, G, H, y, R, j)
+        a, Z, z, decision = self._batch_innovation(x, H_c, cols, P0, change, y, R, j)
         if decision.accepted:
             Zinv = _symmetrize(_inv_small(Z))
             K = a.dot(Zinv)
@@ -546,8 +650,8 @@ class TurtlebotEkfSlam(ExtendedKalmanFilter):
             x_new = self._wrap_state(x + K.dot(z))
             diag_new = diag - 2.0 * np.einsum('ij,ij->i', K, b)
             if _all_finite(x_new, K, b, diag_new):
-                return decision, (x_new, diag_new, np.hstack([G, K, b]),
-                                  np.hstack([H, -b, -K]))
+                change.append((K, -b), (b, -K))    # the Joseph form's -(K b^T + b K^T)
+                return decision, (x_new, diag_new)
             decision = decision._replace(accepted=False, reason=NON_FINITE)
         return decision, None
 
