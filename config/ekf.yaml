@@ -30,6 +30,7 @@ relocalization_sigma: [0.3, 0.3, 0.2]     # initial pose σ (m, m, rad) when sta
 gate_probability: 0.99                    # χ² gate of a sighting, 2 dof
 refilter_late_frames: true                # a frame older than one already applied is applied at its own stamp by re-filtering from the saved state (off: dropped as markers_stale)
 slam_filter: textbook                     # textbook: the EKF-SLAM of filters/slam.py; fej: its First-Estimates Jacobians; invariant: the right-invariant EKF of filters/invariant_slam.py (textbook, fej, invariant)
+frame_update: sequential                  # sequential: a frame's sightings applied one after the other, each linearised and gated at the state the previous one left; joint: all gated at the state before the frame and applied in one stacked update (filters/joint_update.py: about 4x cheaper with 50 landmarks in view; slam_filter textbook or fej) (sequential, joint)
 first_estimate_jacobians: false           # old name of slam_filter: fej (true selects fej whatever slam_filter says) (experimental)
 # -- velocity filter
 velocity_P0: 0.05                         # initial variance of the velocity filter, (m/s)² and (rad/s)²

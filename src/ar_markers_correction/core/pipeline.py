@@ -57,6 +57,12 @@ SLAM_OPTIONS = OptionTable('EKF-SLAM', [
            'textbook: the EKF-SLAM of filters/slam.py; fej: its First-Estimates Jacobians; '
            'invariant: the right-invariant EKF of filters/invariant_slam.py',
            choices=('textbook', 'fej', 'invariant'), group='EKF-SLAM'),
+    option('frame_update', 'sequential',
+           "sequential: a frame's sightings applied one after the other, each linearised "
+           'and gated at the state the previous one left; joint: all gated at the state '
+           'before the frame and applied in one stacked update (filters/joint_update.py: '
+           'about 4x cheaper with 50 landmarks in view; slam_filter textbook or fej)',
+           choices=('sequential', 'joint'), group='EKF-SLAM'),
     option('first_estimate_jacobians', False,
            'old name of slam_filter: fej (true selects fej whatever slam_filter says)',
            group='EKF-SLAM', experimental=True),
@@ -115,6 +121,9 @@ class EkfSlamPipeline(object):
 
     def __init__(self, params=None, filter_classes=None, history=False):
         self.params = merge_params(params)
+        if self.params['frame_update'] == 'joint' and slam_filter(self.params) == 'invariant':
+            raise ValueError('frame_update joint needs slam_filter textbook or fej (the '
+                             'invariant filter updates a frame sequentially)')
         classes = {'TurtlebotVelocityEkf': TurtlebotVelocityEkf,
                    'VelocityIntegrator': VelocityIntegrator,
                    'TurtlebotEkfSlam': SLAM_FILTERS[slam_filter(self.params)]}
@@ -167,6 +176,8 @@ class EkfSlamPipeline(object):
             self.slam.gate_probability = float(p['gate_probability'])
         if hasattr(self.slam, 'first_estimate_jacobians'):
             self.slam.first_estimate_jacobians = slam_filter(p) == 'fej'
+        if hasattr(self.slam, 'frame_update'):
+            self.slam.frame_update = p['frame_update']
         self.book = LandmarkBook(self.prior_map)
 
     def _reset_localizer(self, x0, P0):

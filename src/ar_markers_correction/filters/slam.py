@@ -87,6 +87,8 @@ from .ekf import (ACCEPTED, ExtendedKalmanFilter, GATED, NON_FINITE, SINGULAR, _
                   _as_square, _as_vector, _inv_small, _quiet, _symmetrize)
 from .float_state import own_hooks
 from .gating import GateDecision
+from .joint_update import (block_gate, innovation_covariance, joint_correction, stacked,
+                           stacked_model)
 
 ROBOT_DIM = 3
 LANDMARK_DIM = 2
@@ -94,6 +96,9 @@ DEFAULT_GATE_PROBABILITY = 0.99
 #: Block size (rows) of :func:`apply_symmetric_lowrank`; 128-256 is the sweet
 #: spot for a 2003 x 2003 ``P`` on a 2-core machine.
 LOWRANK_BLOCK = 192
+#: ``frame_update`` values: a frame's sightings one after the other, or stacked in one update.
+SEQUENTIAL = 'sequential'
+JOINT = 'joint'
 #: The hooks :meth:`TurtlebotEkfSlam._gate_floats` writes out: a subclass' own take the
 #: generic path (its residual, its gate).
 _GATE_HOOKS = ('residual', 'compatibilityTest', '_screen', '_threshold', '_h_at',
@@ -226,6 +231,12 @@ class TurtlebotEkfSlam(ExtendedKalmanFilter):
         filter does not gain spurious information along them: the textbook EKF-SLAM's
         overconfidence in the heading. The residuals still use the current estimate. Only
         the structured steps (``prediction``, ``update``, ``update_batch``) honour it.
+    frame_update : str
+        ``'sequential'`` (default): :meth:`update_batch` applies a frame's sightings one
+        after the other, each linearised and gated at the state the previous one left;
+        ``'joint'``: all linearised and gated at the state before the frame and applied in
+        one stacked update (:mod:`.joint_update`; cheaper for many sightings, the same for
+        a linear model, second-order different for this one).
     """
 
     def __init__(self, x, P, gate_probability=DEFAULT_GATE_PROBABILITY):
@@ -239,6 +250,7 @@ class TurtlebotEkfSlam(ExtendedKalmanFilter):
         ExtendedKalmanFilter.__init__(self, x, P, normalize_angle=mask,
                                       gate_probability=gate_probability)
         self.first_estimate_jacobians = False
+        self.frame_update = SEQUENTIAL
         self._robot_prior = self.x[:ROBOT_DIM].copy()     # the last predicted robot pose
         self._first = dict((ROBOT_DIM + LANDMARK_DIM * s, self.x[ROBOT_DIM + LANDMARK_DIM * s:
                                                                  ROBOT_DIM + LANDMARK_DIM * (s + 1)]
@@ -530,6 +542,8 @@ class TurtlebotEkfSlam(ExtendedKalmanFilter):
         (the columns the next measurement needs are
         ``P[:, c] + G H[c]^T``, ``O(n r)``) and applied to ``P`` once at the
         end, so ``k`` landmarks cost one ``O(n^2)`` pass instead of ``k``.
+        With :attr:`frame_update` ``'joint'``: one stacked update instead
+        (:meth:`_joint_batch`).
 
         Parameters
         ----------
@@ -543,6 +557,8 @@ class TurtlebotEkfSlam(ExtendedKalmanFilter):
         list of GateDecision
             One per measurement, in order.
         """
+        if self.frame_update == JOINT:
+            return self._joint_batch(ys, Rs, ss)
         return self._run_batch(ys, Rs, ss, np.diagonal(self.P).copy())
 
     def _run_batch(self, ys, Rs, ss, diag):
@@ -562,14 +578,7 @@ class TurtlebotEkfSlam(ExtendedKalmanFilter):
         -------
         list of GateDecision
         """
-        ys, Rs, ss = list(ys), list(Rs), list(ss)
-        if not len(ys) == len(Rs) == len(ss):
-            raise ValueError('update_batch: ys, Rs and ss must have the same length, '
-                             'got %d, %d, %d' % (len(ys), len(Rs), len(ss)))
-        offsets = [self._landmark_offset(s) for s in ss]
-        ys = [_as_vector(y, 'y', LANDMARK_DIM) for y in ys]
-        Rs = [_as_square(R, 'R', LANDMARK_DIM) for R in Rs]
-
+        ys, Rs, offsets = self._batch_inputs(ys, Rs, ss)
         P0 = self.P
         x = self.x.copy()
         change = LowRankFactors(x.shape[0], BATCH_COLUMNS * len(ys))
@@ -584,6 +593,101 @@ class TurtlebotEkfSlam(ExtendedKalmanFilter):
             self.x = x
             apply_symmetric_lowrank(self.P, change.G, change.H)
         return decisions
+
+    def _batch_inputs(self, ys, Rs, ss):
+        """``(ys, Rs, offsets)`` of a batch, checked (all before any change): vectors (2,),
+        matrices (2, 2), the state offsets of the landmark indices ``ss``."""
+        ys, Rs, ss = list(ys), list(Rs), list(ss)
+        if not len(ys) == len(Rs) == len(ss):
+            raise ValueError('update_batch: ys, Rs and ss must have the same length, '
+                             'got %d, %d, %d' % (len(ys), len(Rs), len(ss)))
+        offsets = [self._landmark_offset(s) for s in ss]
+        ys = [_as_vector(y, 'y', LANDMARK_DIM) for y in ys]
+        Rs = [_as_square(R, 'R', LANDMARK_DIM) for R in Rs]
+        return ys, Rs, offsets
+
+    def _joint_batch(self, ys, Rs, ss):
+        """:meth:`update_batch` with ``frame_update`` ``'joint'``: every sighting linearised
+        and gated at the state before the frame, the accepted ones applied in one stacked
+        update (:mod:`.joint_update`); all of them refused (``non_finite``) when that update
+        fails. With the library's own model and gate the sightings are stacked at once
+        (:meth:`_joint_gate`), else one by one through the hooks."""
+        ys, Rs, offsets = self._batch_inputs(ys, Rs, ss)
+        x, P = self.x, self.P
+        with _quiet():
+            if self.innovation_angle is None and own_hooks(type(self), TurtlebotEkfSlam,
+                                                           _GATE_HOOKS + ('_H_compact',)):
+                decisions, PHt, S, z = self._joint_gate(ys, Rs, offsets)
+            else:
+                decisions, PHt, S, z = self._joint_gate_hooks(ys, Rs, offsets)
+            rows = [r for k, d in enumerate(decisions) if d.accepted for r in (2 * k, 2 * k + 1)]
+            result = None
+            if rows:
+                if len(rows) < S.shape[0]:
+                    PHt, S, z = PHt[:, rows], S[np.ix_(rows, rows)], z[rows]
+                result = joint_correction(x, P, PHt, S, z)
+        if result is not None:
+            self.x, self.P = self._wrap_state(result[0]), result[1]
+        elif rows:
+            decisions = [d._replace(accepted=False, reason=NON_FINITE) if d.accepted else d
+                         for d in decisions]
+        return [self._record(d) for d in decisions]
+
+    def _joint_gate(self, ys, Rs, offsets):
+        """``(decisions, P H^T, S, z)`` of the stacked sightings (:func:`stacked_model`,
+        :func:`block_gate`): the gate of :meth:`_gate_floats` on each one's 2 x 2 block."""
+        x, n = self.x, self.x.shape[0]
+        idx = np.asarray(offsets)
+        L = np.column_stack([x[idx], x[idx + 1]])
+        robot_lin, L_lin = x[:ROBOT_DIM], L
+        if self.first_estimate_jacobians:
+            first = [j in self._first for j in offsets]
+            robot_lin = np.array([self._robot_prior if f else x[:ROBOT_DIM] for f in first])
+            L_lin = np.array([self._first[j] if f else L[k]
+                              for k, (j, f) in enumerate(zip(offsets, first))])
+        h, H = stacked_model(x[:ROBOT_DIM], L, robot_lin, L_lin, offsets, n)
+        z = (np.asarray(ys) - h).reshape(-1)
+        R = np.zeros((H.shape[0], H.shape[0]))
+        for k, R_k in enumerate(Rs):
+            R[2 * k:2 * k + 2, 2 * k:2 * k + 2] = R_k
+        PHt, S = innovation_covariance(self.P, H, R)
+        d2, finite, pd = block_gate(S, z)
+        thr = self._threshold(LANDMARK_DIM)
+        decisions = []
+        for d, f, ok in zip(d2.tolist(), finite.tolist(), pd.tolist()):
+            if not f or (ok and not math.isfinite(d)):
+                decisions.append(GateDecision(False, d, thr, LANDMARK_DIM, NON_FINITE))
+            elif not ok:
+                decisions.append(GateDecision(False, d, thr, LANDMARK_DIM, SINGULAR))
+            else:
+                decisions.append(GateDecision(d < thr, d, thr, LANDMARK_DIM,
+                                              ACCEPTED if d < thr else GATED))
+        return decisions, PHt, S, z
+
+    def _joint_gate_hooks(self, ys, Rs, offsets):
+        """:meth:`_joint_gate` through the overridable hooks (``_H_compact``, ``residual``,
+        ``_screen``), one sighting at a time."""
+        x, P = self.x, self.P
+        empty = LowRankFactors(x.shape[0], 1)
+        decisions, blocks = [], []
+        for y, R, j in zip(ys, Rs, offsets):
+            H_c, cols = self._H_compact(self._linearization_point(x, j), j)
+            _, _, z, decision = self._batch_innovation(x, H_c, cols, P, empty, y, R, j)
+            decisions.append(decision)
+            blocks.append((H_c, cols, z, R))
+        H, z, R = stacked(blocks, x.shape[0])
+        PHt, S = innovation_covariance(P, H, R)
+        return decisions, PHt, S, z
+
+    def _linearization_point(self, x, j):
+        """Where landmark ``j``'s ``H`` is taken: ``x``, or with the First-Estimates
+        Jacobians the robot's predicted pose and the landmark's first estimate."""
+        if not (self.first_estimate_jacobians and j in self._first):
+            return x
+        x_lin = x.copy()
+        x_lin[:ROBOT_DIM] = self._robot_prior
+        x_lin[j:j + LANDMARK_DIM] = self._first[j]
+        return x_lin
 
     def _batch_innovation(self, x, H_c, cols, P0, change, y, R, j):
         """``(P H^T, S, residual, decision)`` of landmark ``j``'s measurement ``y`` in a
@@ -635,13 +739,7 @@ class TurtlebotEkfSlam(ExtendedKalmanFilter):
         its diagonal: ``diag``). Returns the decision and, when accepted, the new
         ``(x, diag)``, the step's columns appended to ``change`` (else None).
         """
-        if self.first_estimate_jacobians and j in self._first:
-            x_lin = x.copy()
-            x_lin[:ROBOT_DIM] = self._robot_prior
-            x_lin[j:j + LANDMARK_DIM] = self._first[j]
-            H_c, cols = self._H_compact(x_lin, j)
-        else:
-            H_c, cols = self._H_compact(x, j)
+        H_c, cols = self._H_compact(self._linearization_point(x, j), j)
         a, Z, z, decision = self._batch_innovation(x, H_c, cols, P0, change, y, R, j)
         if decision.accepted:
             Zinv = _symmetrize(_inv_small(Z))
