@@ -57,6 +57,8 @@ Publishers
 import numpy as np
 import rospy
 import tf2_ros
+from geometry_msgs.msg import Point, PointStamped
+from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
 from ar_markers_correction.msg import BetterPoints, PointArray
@@ -212,28 +214,31 @@ class CorrectorNode(object):
             idx = [i for i, k in enumerate(keys) if k == key]
             for i, mk in zip(idx, transform_markers([accepted[i] for i in idx], *transforms[key])):
                 moved[i] = mk
-        out.points = [self._to_msg(mk, key[1]) for mk, key in zip(moved, keys)]
+        # one Header per stamp, shared by the frame's points (serialized by value), numbered
+        # with the frame in header.seq
+        seq, headers = self.published_points + 1, {}
+        for stamp in set(key[1] for key in keys):
+            headers[stamp] = Header(seq=seq, stamp=stamp, frame_id=self.cfg['target_frame'])
+        out.points = [self._to_msg(mk, headers[key[1]]) for mk, key in zip(moved, keys)]
         self._report_rejections()
         if lost_tf and not out.points:
             self.monitor.refuse('/ar_detector/ar_markers', 'no_transform')
             return   # the frame waited for tf in vain: counted, nothing to publish
         if out.points:
-            self.published_points += 1
-            for bp in out.points:
-                bp.position.header.seq = bp.deviation.header.seq = self.published_points
+            self.published_points = seq
         self.pub.publish(out)
         self.latency.since(LATENCY_STAGE, msg.markers[0].header.stamp)
         self.published += 1
         self.monitor.use('/ar_detector/ar_markers')
 
-    def _to_msg(self, marker, stamp):
-        bp = BetterPoints()
-        bp.id = int(marker.id)
-        for field, vec in ((bp.position, marker.position), (bp.deviation, marker.deviation)):
-            field.header.stamp = stamp
-            field.header.frame_id = self.cfg['target_frame']
-            field.point.x, field.point.y, field.point.z = [float(v) for v in vec]
-        return bp
+    @staticmethod
+    def _to_msg(marker, header):
+        """BetterPoints of a moved marker, both points stamped by ``header``."""
+        px, py, pz = marker.position.tolist()
+        dx, dy, dz = marker.deviation.tolist()
+        return BetterPoints(id=int(marker.id),
+                            position=PointStamped(header=header, point=Point(px, py, pz)),
+                            deviation=PointStamped(header=header, point=Point(dx, dy, dz)))
 
     def _report_rejections(self):
         for reason in REJECTION_REASONS:
