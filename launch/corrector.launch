@@ -24,6 +24,7 @@
   <arg name="base_frame" default="base_link"
        doc="robot frame of the corrected markers and of the EKF's pose (base_footprint on the Kobuki: launch/robot.launch)"/>
   <arg name="mode" default="slam" doc="slam | localization (on map_file, robot pose only)"/>
+  <arg name="frame_update" default="" doc="sequential | joint (one stacked update per frame: many markers in view); '' = config/ekf.yaml's"/>
   <arg name="display_frames" default="true"
        doc="static identity map -> odom and map -> odom_noise, so that the truth (/odom) and the noisy
             odometry (/odomNoise) are drawn next to the estimate, as in the thesis' figures"/>
@@ -107,6 +108,7 @@
     <arg name="transform_tolerance" value="$(arg transform_tolerance)"/>
     <arg name="base_frame" value="$(arg base_frame)"/>
     <arg name="mode" value="$(arg mode)"/>
+    <arg name="frame_update" value="$(arg frame_update)"/>
     <arg name="filter_file" value="$(arg filter_file)"/>
     <arg name="ekf_params" value="$(arg ekf_params)"/>
     <arg name="map_file" value="$(arg map_file)"/>

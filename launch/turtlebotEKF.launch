@@ -7,6 +7,7 @@
   <arg name="base_frame" default="base_link" doc="robot frame (base_footprint on the Kobuki)"/>
   <arg name="mode" default="slam" doc="slam | localization (on map_file)"/>
   <arg name="filter_file" default="" doc="a student's filter classes (Python file)"/>
+  <arg name="frame_update" default="" doc="sequential | joint (a frame's sightings in one stacked update: many markers in view); '' = the params' (sequential)"/>
   <arg name="map_file" default="" doc="save / restore the landmark map in this YAML file"/>
   <arg name="smoother" default="false" doc="record the run; ~smooth re-estimates it with all the data"/>
   <arg name="smoother_period" default="0.0" doc="s between automatic smoothings (0 = on request)"/>
@@ -22,6 +23,7 @@
     <param name="base_frame" value="$(arg base_frame)"/>
     <param name="mode" value="$(arg mode)"/>
     <param name="filter_file" value="$(arg filter_file)"/>
+    <param if="$(eval arg('frame_update') != '')" name="frame_update" value="$(arg frame_update)"/>
     <param name="map_file" value="$(arg map_file)"/>
     <param name="smoother" value="$(arg smoother)"/>
     <param name="smoother_period" value="$(arg smoother_period)"/>

@@ -13,7 +13,8 @@ SYSTEM_PY = '/usr/bin/python3'
 CONFIGS = {
     'robot': ['robot.launch'],
     'robot_loc': ['robot.launch', 'mode:=localization', 'map_file:=/tmp/lab.yaml',
-                  'transform_tolerance:=0.25', 'cam_parent:=camera_plate', 'detector:=none'],
+                  'transform_tolerance:=0.25', 'cam_parent:=camera_plate', 'detector:=none',
+                  'frame_update:=joint'],
     'sim': ['robot.launch', 'sim:=true'],
     'demo': ['corrector.launch'],
 }
@@ -70,6 +71,8 @@ def test_robot_mode_is_the_rep105_chain_on_the_robots_odometry(configs):
 def test_robot_mode_arguments_reach_the_nodes(configs):
     cfg = configs['robot_loc']
     assert ekf(cfg, 'mode') == 'localization' and ekf(cfg, 'map_file') == '/tmp/lab.yaml'
+    assert ekf(cfg, 'frame_update') == 'joint'
+    assert ekf(configs['robot'], 'frame_update') == 'sequential'     # config/ekf.yaml's
     assert ekf(cfg, 'transform_tolerance') == 0.25
     mount = cfg['nodes']['camera_mount_tf']['args'].split()
     assert mount[-2:] == ['camera_plate', 'camera_aruco']
