@@ -184,10 +184,10 @@ def test_a_simulated_run_with_joint_updates_tracks_the_sequential_run(inputs):
     assert abs(joint.counters()['updates'] - seq.counters()['updates']) <= 3
     assert joint.landmark_count() == seq.landmark_count()
     pa, pb = seq.pose()[0], joint.pose()[0]
-    assert math.hypot(*(pa[:2] - pb[:2])) < 0.005
+    assert math.hypot(*(pa[:2] - pb[:2])) < 1e-4        # measured 4e-6 m
     ma, mb = seq.landmarks(), joint.landmarks()
     for mid in ma:
-        assert np.linalg.norm(ma[mid][0] - mb[mid][0]) < 0.005
+        assert np.linalg.norm(ma[mid][0] - mb[mid][0]) < 1e-4      # measured <= 1e-5 m
     assert not np.array_equal(pa, pb)          # the joint update did run
 
 
