@@ -102,6 +102,12 @@ def test_deviation_model_and_floor():
     np.testing.assert_allclose(arr[0], [0.001, sx, 0.001])
     np.testing.assert_array_equal(arr[1], [0.01, 0.01, 0.01])
     assert np.all(arr[2] > 0.001)
+    # one marker's floats: Python floats out, a nan stays nan (as np.maximum), = the arrays'
+    one = model.deviation(6.0, float('nan'))
+    assert [type(v) for v in one] == [float] * 3 and one[0] == 0.001 and one[2] != one[2]
+    for xc, zc in ((0.3, 1.7), (4.9, 0.2), (-2.0, 5.5)):
+        np.testing.assert_allclose(model.deviation(xc, zc), [v[0] for v in model.deviation(
+            np.array([xc]), np.array([zc]))], rtol=1e-15)
 
 
 def test_identity_model_does_not_correct():

@@ -371,6 +371,13 @@ class CalibrationModel(object):
             ``max(poly2(polyX_dev, |x'|), sigma_floor)``, ``sigma_y`` (broadcast
             to the shape of x'), ``max(poly2(polyZ_dev, |z'|), sigma_floor)``.
         """
+        if type(xc) is float and type(zc) is float:     # one marker: Python floats
+            sx = poly2(self.polyX_dev, abs(xc))
+            sz = poly2(self.polyZ_dev, abs(zc))
+            # np.maximum's result: nan stays nan, else the larger
+            return (sx if sx != sx or sx >= self.sigma_floor else float(self.sigma_floor),
+                    self.sigma_y,
+                    sz if sz != sz or sz >= self.sigma_floor else float(self.sigma_floor))
         xc = _as_operand(xc)
         zc = _as_operand(zc)
         sx = np.maximum(poly2(self.polyX_dev, abs(xc)), self.sigma_floor)
