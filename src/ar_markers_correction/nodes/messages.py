@@ -251,7 +251,7 @@ def markers_from_points(msg, base_frame):
             continue
         sx, sy = p.deviation.point.x, p.deviation.point.y
         markers.append((p.id, [p.position.point.x, p.position.point.y],
-                        np.diag([sx * sx, sy * sy])))
+                        np.array([[sx * sx, 0.0], [0.0, sy * sy]])))     # diag(σx², σy²)
     return markers, wrong
 
 
