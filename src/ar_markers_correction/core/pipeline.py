@@ -26,8 +26,8 @@ from collections import OrderedDict
 import numpy as np
 
 from ar_markers_correction.filters import TurtlebotEkfSlam, TurtlebotVelocityEkf, VelocityIntegrator
-from ar_markers_correction.filters.ekf import GATED
-from ar_markers_correction.filters.float_state import floats_of
+from ar_markers_correction.filters.ekf import GATED, ExtendedKalmanFilter
+from ar_markers_correction.filters.float_state import floats_of, own_hooks
 from ar_markers_correction.filters.invariant_slam import InvariantEkfSlam
 from ar_markers_correction.core import (landmark_init, localization, lost_robot,
                                         measurement_model, motion_model, plausibility, rewind,
@@ -426,7 +426,8 @@ class EkfSlamPipeline(object):
         for mid, xy, R in fresh:
             self._candidate(stamp, mid, xy, R)
         self._step_counters['candidates_dropped'] += self.initializer.forget(stamp)
-        self.recorder.add_frame(stamp, sightings, self.slam.get_x()[:3], inflation)
+        if self.recorder.enabled:
+            self.recorder.add_frame(stamp, sightings, self.slam.get_x()[:3], inflation)
 
     def _sightings(self, markers):
         """``([(id, y, R)] of the known landmarks, ... of the unknown ones, ... of all)``;
@@ -564,7 +565,10 @@ class EkfSlamPipeline(object):
         """The filter's robot pose and covariance at its last step, or None (lost)."""
         if self.localizer is not None:
             return self.localizer.robot()
-        return self.slam.get_x()[:3], self.slam.get_P()[:3, :3]
+        slam = self.slam
+        if own_hooks(type(slam), ExtendedKalmanFilter, ('get_x', 'get_P')):
+            return slam.x[:3], slam.P[:3, :3]      # views, read at once by pose_floats
+        return slam.get_x()[:3], slam.get_P()[:3, :3]
 
     def localized(self):
         """``(bool, reason)``: whether :meth:`pose` has a pose, and what it rests on or why
