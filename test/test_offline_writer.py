@@ -2,9 +2,10 @@
 its bag writer writes rosbag's file, its reader gives rosbag's input, and its output bag reads
 as the message objects would have written it.
 
-* ``nodes.messages.pose_msg_bytes`` / ``noisy_odometry_bytes`` against ``serialize`` of the
-  ``pose_msg`` / ``noisy_odometry_msg`` objects of the same seeded values (random poses,
-  covariances, twists, stamps, frame names with non-ASCII characters);
+* ``nodes.messages.pose_msg_bytes`` / ``noisy_odometry_bytes`` / ``points_msg_bytes`` against
+  ``serialize`` of the ``pose_msg`` / ``noisy_odometry_msg`` / ``points_msg`` objects of the
+  same seeded values (random poses, covariances, twists, markers, stamps, frame names with
+  non-ASCII characters);
 * a simulated run through ``run_bag`` with :class:`tools.bag_format.BagWriter` and with
   ``rosbag.Bag`` as the writer: the two output files are equal byte for byte (so ``rosbag
   info``, ``rosbag play`` and every reader see the same topics, messages, stamps and
@@ -62,6 +63,18 @@ def test_odometry_bytes_are_genpys():
             serialized(messages.noisy_odometry_msg(*args))
 
 
+def test_points_bytes_are_genpys():
+    from ar_markers_correction.core.corrector import CorrectedMarker
+    rng = np.random.default_rng(8)
+    for k in range(30):
+        stamp = rospy.Time(int(rng.integers(0, 2 ** 31)), int(rng.integers(0, 10 ** 9)))
+        frame = 'base_link' if k % 2 else 'bäse_fööt'
+        corrected = [CorrectedMarker(int(rng.integers(0, 1000)), rng.normal(size=3),
+                                     np.abs(rng.normal(size=3))) for _ in range(k % 7)]
+        assert messages.points_msg_bytes(stamp, frame, corrected) == \
+            serialized(messages.points_msg(stamp, frame, corrected))
+
+
 def test_the_output_bag_is_rosbags_and_the_input_rosbags(tmp_path):
     world = load_world(bundled.path('config/worlds/cirs_real.yaml'))
     sim = simulator.simulate(world, seed=6, duration=25.0)
@@ -108,13 +121,15 @@ def test_output_bag_matches_the_message_objects(tmp_path):
     assert [r[:2] for r in out] == [r[:2] for r in src]
     # the same run written with the genpy builders (the writer before the packed bytes)
     ref_bag = str(tmp_path / 'ref.bag')
-    saved = (offline.noisy_odometry_bytes, offline.pose_msg_bytes)
+    saved = (offline.noisy_odometry_bytes, offline.pose_msg_bytes, offline.points_msg_bytes)
     try:
         offline.noisy_odometry_bytes = lambda *a: serialized(messages.noisy_odometry_msg(*a))
         offline.pose_msg_bytes = lambda *a: serialized(messages.pose_msg(*a))
+        offline.points_msg_bytes = lambda *a: serialized(messages.points_msg(*a))
         offline.run_bag(in_bag, ref_bag, **kw)
     finally:
-        offline.noisy_odometry_bytes, offline.pose_msg_bytes = saved
+        (offline.noisy_odometry_bytes, offline.pose_msg_bytes,
+         offline.points_msg_bytes) = saved
     for topic in ('/odomNoise', '/turtlebotEKF/pose', '/turtlebotEKF/map', '/correctedPosition'):
         got, ref = records(out_bag, topic), records(ref_bag, topic)
         assert len(got) == len(ref) > 0

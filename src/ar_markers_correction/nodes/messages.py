@@ -240,6 +240,25 @@ def points_msg(stamp, frame, corrected):
     return out
 
 
+_POINT_HEAD = struct.Struct('<3I')
+_POINT_ID = struct.Struct('<i')
+_POINT_XYZ = struct.Struct('<3d')
+
+
+def points_msg_bytes(stamp, frame, corrected):
+    """The serialized :func:`points_msg` (bytes, what a bag stores), built without message
+    objects: per point the id, then position and deviation as PointStamped (header seq 0,
+    ``stamp``, ``frame``; x, y, z)."""
+    f = frame.encode('utf-8')
+    header = b''.join((_POINT_HEAD.pack(0, stamp.secs, stamp.nsecs), _UINT32.pack(len(f)), f))
+    parts = [_UINT32.pack(len(corrected))]
+    for marker in corrected:
+        parts += [_POINT_ID.pack(int(marker.id)), header,
+                  _POINT_XYZ.pack(*[float(c) for c in marker.position]), header,
+                  _POINT_XYZ.pack(*[float(c) for c in marker.deviation])]
+    return b''.join(parts)
+
+
 def markers_from_points(msg, base_frame):
     """The pipeline's marker list from a PointArray: ``([(id, xy, cov)], [(id, frame)])``;
     a point whose frame is not ``base_frame`` is left out and reported in the second list."""

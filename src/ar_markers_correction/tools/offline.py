@@ -51,8 +51,10 @@ from ar_markers_correction.core.transforms import planar_covariance_6x6, quatern
 from ar_markers_correction.tools import bag_format
 from nav_msgs.msg import Odometry
 
-from ar_markers_correction.nodes.messages import (map_msg, noisy_odometry_bytes, points_msg,
-                                                  pose_msg, pose_msg_bytes, smoothed_map_msg)
+from ar_markers_correction.msg import PointArray
+from ar_markers_correction.nodes.messages import (map_msg, noisy_odometry_bytes,
+                                                  points_msg_bytes, pose_msg, pose_msg_bytes,
+                                                  smoothed_map_msg)
 
 
 #: Input topics copied to the output as they are (the ground truth of a recorded run).
@@ -267,7 +269,9 @@ class _Replay(object):
             return
         mstamp = msg.markers[0].header.stamp
         result = self.runner.frame(stamp, corrected)
-        self.write('/correctedPosition', points_msg(mstamp, 'base_link', corrected), mstamp)
+        if self.out:
+            self.write_raw('/correctedPosition', _raw(PointArray, points_msg_bytes(
+                mstamp, 'base_link', corrected)), mstamp)
         if result.status is Status.OK and self.out:
             self.map_at(mstamp.to_sec(), mstamp)
 
