@@ -8,6 +8,7 @@ odom_frame: odom_noise                    # frame of the input odometry, child o
 publish_tf: false                         # publish map → odom_frame (REP 105)
 transform_tolerance: 0.1                  # s, map → odom_frame is stamped this much after its pose (AMCL's transform_tolerance: tf consumers never extrapolate)
 initialpose_topic: initialpose            # pose resets (rviz's 2D Pose Estimate publishes /initialpose)
+pose_on_frame: false                      # publish ~pose again at once when a marker frame is applied to the newest odometry's state (the same stamp; not on tf or ~path); false: the correction goes out with the next odometry
 path_period: 0.2                          # s between two poses of ~path
 path_max_length: 20000                    # poses kept in ~path
 filter_file: ''                           # a student's filter classes (practice/); '' = the package's

@@ -25,6 +25,7 @@
        doc="robot frame of the corrected markers and of the EKF's pose (base_footprint on the Kobuki: launch/robot.launch)"/>
   <arg name="mode" default="slam" doc="slam | localization (on map_file, robot pose only)"/>
   <arg name="frame_update" default="" doc="sequential | joint (one stacked update per frame: many markers in view); '' = config/ekf.yaml's"/>
+  <arg name="pose_on_frame" default="" doc="true: ~pose again at once when a marker frame is applied (same stamp, not on tf); '' = config/ekf.yaml's"/>
   <arg name="display_frames" default="true"
        doc="static identity map -> odom and map -> odom_noise, so that the truth (/odom) and the noisy
             odometry (/odomNoise) are drawn next to the estimate, as in the thesis' figures"/>
@@ -109,6 +110,7 @@
     <arg name="base_frame" value="$(arg base_frame)"/>
     <arg name="mode" value="$(arg mode)"/>
     <arg name="frame_update" value="$(arg frame_update)"/>
+    <arg name="pose_on_frame" value="$(arg pose_on_frame)"/>
     <arg name="filter_file" value="$(arg filter_file)"/>
     <arg name="ekf_params" value="$(arg ekf_params)"/>
     <arg name="map_file" value="$(arg map_file)"/>

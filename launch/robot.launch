@@ -15,6 +15,7 @@
   <arg name="sim" default="false" doc="true: the live simulator instead of the robot (simulated time)"/>
   <arg name="mode" default="slam" doc="slam (build the map) | localization (on map_file, robot pose only)"/>
   <arg name="frame_update" default="" doc="sequential | joint (one stacked update per frame: many markers in view); '' = config/ekf.yaml's"/>
+  <arg name="pose_on_frame" default="" doc="true: ~pose again at once when a marker frame is applied (same stamp, not on tf); '' = config/ekf.yaml's"/>
   <arg name="map_file" default="" doc="the landmark map (YAML): written in mode slam, read in both modes"/>
   <arg name="transform_tolerance" default="0.1" doc="s, map -> odom is stamped this much after its pose"/>
   <arg name="base_frame" default="$(eval 'base_link' if arg('sim') else 'base_footprint')"
@@ -74,6 +75,7 @@
     <arg name="base_frame" value="$(arg base_frame)"/>
     <arg name="mode" value="$(arg mode)"/>
     <arg name="frame_update" value="$(arg frame_update)"/>
+    <arg name="pose_on_frame" value="$(arg pose_on_frame)"/>
     <arg name="map_file" value="$(arg map_file)"/>
     <arg name="correction" value="$(arg correction)"/>
     <arg name="calibration_file" value="$(arg calibration_file)"/>

@@ -8,6 +8,7 @@
   <arg name="mode" default="slam" doc="slam | localization (on map_file)"/>
   <arg name="filter_file" default="" doc="a student's filter classes (Python file)"/>
   <arg name="frame_update" default="" doc="sequential | joint (a frame's sightings in one stacked update: many markers in view); '' = the params' (sequential)"/>
+  <arg name="pose_on_frame" default="" doc="true: ~pose again at once when a marker frame is applied (same stamp, not on tf); '' = the params' (false)"/>
   <arg name="map_file" default="" doc="save / restore the landmark map in this YAML file"/>
   <arg name="smoother" default="false" doc="record the run; ~smooth re-estimates it with all the data"/>
   <arg name="smoother_period" default="0.0" doc="s between automatic smoothings (0 = on request)"/>
@@ -24,6 +25,7 @@
     <param name="mode" value="$(arg mode)"/>
     <param name="filter_file" value="$(arg filter_file)"/>
     <param if="$(eval arg('frame_update') != '')" name="frame_update" value="$(arg frame_update)"/>
+    <param if="$(eval arg('pose_on_frame') != '')" name="pose_on_frame" type="bool" value="$(arg pose_on_frame)"/>
     <param name="map_file" value="$(arg map_file)"/>
     <param name="smoother" value="$(arg smoother)"/>
     <param name="smoother_period" value="$(arg smoother_period)"/>

@@ -27,6 +27,15 @@ ROS Parameters (defaults in ``config/ekf.yaml``)
 ~initialpose_topic : str, 'initialpose'
     Topic of the pose resets (resolved in the node's namespace: ``/initialpose``, where
     rviz's "2D Pose Estimate" publishes).
+~pose_on_frame : bool, False
+    When a marker frame is applied to the state of the newest odometry message (a frame that
+    arrives after the odometry of its stamp: the usual case live), publish ``~pose`` and
+    ``~pose_with_covariance`` again at once, with the corrected estimate and the same stamp
+    (the newest odometry's), instead of letting the correction wait for the next odometry
+    message (0-20 ms at 50 Hz). robot_localization's ``permit_corrected_publication``; off by
+    default as there: a consumer then sees two poses with one stamp. ``tf`` and ``~path`` get
+    no second entry (tf2 refuses a repeated stamp, TF_REPEATED_DATA): they take the correction
+    with the next odometry. Counted ``poses_on_frame`` on ``/diagnostics``.
 ~path_period : float, 0.2
     Seconds between two poses appended to ``~path``; ``~path_max_length`` (int, 20000) caps it.
 ~map_file : str, ''
@@ -81,9 +90,9 @@ Publishers
 ~pose (nav_msgs/Odometry)
     Robot pose in ``~map_frame`` with its covariance (x, y, yaw filled; z, roll, pitch
     fixed by the planar model: 1e-9) and the filtered twist with its covariance. One per
-    odometry message (a marker frame's update shows in the next one), stamped with the time
-    it refers to: the odometry's stamp + ``odom_delay`` (0 by default). None while not
-    localized (``mode: localization``).
+    odometry message (a marker frame's update shows in the next one; with ``~pose_on_frame``
+    also one at once, at the same stamp), stamped with the time it refers to: the odometry's
+    stamp + ``odom_delay`` (0 by default). None while not localized (``mode: localization``).
 ~pose_with_covariance (geometry_msgs/PoseWithCovarianceStamped)
     The same pose, for AMCL-style consumers.
 /tf ``~map_frame`` → ``~odom_frame``
@@ -236,6 +245,7 @@ class EkfSlamNode(object):
         self.reported = self.filter.counters()
         self.tolerance = rospy.Duration.from_sec(float(self.cfg['transform_tolerance']))
         self.tf_stamp = None           # stamp of the last map -> odom's pose
+        self.poses_on_frame = 0        # poses published again by ~pose_on_frame
         self._advertise()
         self.diagnostics = Diagnostics('turtlebotEKF', self._counters, self.drops,
                                        warning=self._not_localized)
@@ -346,8 +356,11 @@ class EkfSlamNode(object):
             self._monitored('correctedPosition', result.status)
             if result.status is Status.OK:
                 self.frames_applied.used(stamp.to_sec())
-                # the pose after this update goes out with the next odometry: one pose (and
-                # one map -> odom) per stamp, tf2 refuses a second one (TF_REPEATED_DATA)
+                # the pose after this update goes out with the next odometry: one map -> odom
+                # per stamp, tf2 refuses a second one (TF_REPEATED_DATA); ~pose_on_frame
+                # publishes ~pose again now, at the newest odometry's stamp
+                if self.cfg['pose_on_frame'] and self.last_odom is not None:
+                    self._publish_pose(self.last_odom.header.stamp + self.delay, again=True)
                 self._publish_map(stamp)
 
     def _monitored(self, topic, status):
@@ -415,14 +428,17 @@ class EkfSlamNode(object):
         self.reported = counters
 
     # -- outputs -------------------------------------------------------------------------
-    def _publish_pose(self, stamp):
+    def _publish_pose(self, stamp, again=False):
+        """The pose at ``stamp`` on ``~pose``, ``~pose_with_covariance``, ``~path`` and tf;
+        ``again``: the corrected pose of a stamp already published (``~pose_on_frame``), on
+        the two pose topics only."""
         try:
-            self._publish_pose_at(stamp)
+            self._publish_pose_at(stamp, again)
         except rospy.ROSException:
             if not rospy.is_shutdown():     # publishers close at shutdown: not an error then
                 raise
 
-    def _publish_pose_at(self, stamp):
+    def _publish_pose_at(self, stamp, again):
         estimate = self.filter.pose()
         if estimate is None:          # not localized: no pose, no tf (/diagnostics says why)
             return
@@ -430,9 +446,12 @@ class EkfSlamNode(object):
         msg = pose_msg(stamp, self.cfg['map_frame'], self.cfg['base_frame'], pose, cov,
                        *self.filter.velocity_estimate())
         self.pub_pose.publish(msg)
-        self.latency.since(ODOM_TO_POSE, stamp - self.delay)
         self.frames_applied.published(rospy.get_time())
         self.pub_pose_cov.publish(pose_with_covariance_msg(msg))
+        if again:
+            self.poses_on_frame += 1
+            return
+        self.latency.since(ODOM_TO_POSE, stamp - self.delay)
         t = stamp.to_sec()
         if self.last_path_t is None or t - self.last_path_t >= self.cfg['path_period'] \
                 or t < self.last_path_t:
@@ -479,6 +498,7 @@ class EkfSlamNode(object):
             out = self.filter.counters()
             out['landmarks'] = self.filter.landmark_count()
             out['localized_now'] = int(self.filter.localized()[0])
+            out['poses_on_frame'] = self.poses_on_frame
         return dict(out)
 
     def _not_localized(self):

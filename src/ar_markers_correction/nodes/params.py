@@ -55,6 +55,9 @@ EKF_NODE = OptionTable('turtlebotEKF node', [
            "(AMCL's transform_tolerance: tf consumers never extrapolate)", group='frames'),
     option('initialpose_topic', 'initialpose', "pose resets (rviz's 2D Pose Estimate publishes "
            '/initialpose)', group='frames'),
+    option('pose_on_frame', False, 'publish ~pose again at once when a marker frame is applied '
+           "to the newest odometry's state (the same stamp; not on tf or ~path); false: the "
+           'correction goes out with the next odometry', group='outputs'),
     option('path_period', 0.2, 's between two poses of ~path', group='outputs'),
     option('path_max_length', 20000, 'poses kept in ~path', group='outputs'),
     option('filter_file', '', "a student's filter classes (practice/); '' = the package's",
