@@ -149,7 +149,8 @@ def test_pose_on_frame_publishes_the_corrected_pose_at_once(system):
     pub_frame = rospy.Publisher('/correctedPosition', PointArray, queue_size=10)
     deadline = time.time() + 15.0
     while (pub_odom.get_num_connections() < 2 or pub_frame.get_num_connections() < 2
-           or tf_sub.get_num_publishers() < 1) and time.time() < deadline:
+           or tf_sub.get_num_connections() < 1 or on.sub.get_num_connections() < 1
+           or off.sub.get_num_connections() < 1) and time.time() < deadline:
         time.sleep(0.05)
     time.sleep(0.5)
     pipeline = EkfSlamPipeline(dict(DEFAULTS))
