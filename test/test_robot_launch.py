@@ -14,7 +14,7 @@ CONFIGS = {
     'robot': ['robot.launch'],
     'robot_loc': ['robot.launch', 'mode:=localization', 'map_file:=/tmp/lab.yaml',
                   'transform_tolerance:=0.25', 'cam_parent:=camera_plate', 'detector:=none',
-                  'frame_update:=joint'],
+                  'frame_update:=joint', 'pose_on_frame:=true'],
     'sim': ['robot.launch', 'sim:=true'],
     'demo': ['corrector.launch'],
 }
@@ -73,6 +73,8 @@ def test_robot_mode_arguments_reach_the_nodes(configs):
     assert ekf(cfg, 'mode') == 'localization' and ekf(cfg, 'map_file') == '/tmp/lab.yaml'
     assert ekf(cfg, 'frame_update') == 'joint'
     assert ekf(configs['robot'], 'frame_update') == 'sequential'     # config/ekf.yaml's
+    assert ekf(cfg, 'pose_on_frame') is True
+    assert ekf(configs['robot'], 'pose_on_frame') is False          # config/ekf.yaml's
     assert ekf(cfg, 'transform_tolerance') == 0.25
     mount = cfg['nodes']['camera_mount_tf']['args'].split()
     assert mount[-2:] == ['camera_plate', 'camera_aruco']
