@@ -13,9 +13,6 @@ subscribed, reaches a subscriber that comes after the run with every landmark of
 Skipped when ROS (roscore, the built package) is not available.
 """
 import math
-import os
-import shutil
-import subprocess
 import sys
 import threading
 import time
@@ -23,13 +20,9 @@ import time
 import numpy as np
 import pytest
 
-pytest.importorskip('rospy')
-pytest.importorskip('diagnostic_updater')
-pytest.importorskip('ar_markers_correction.msg')
-if shutil.which('roscore') is None or subprocess.call(
-        ['rospack', 'find', 'ar_markers_correction'], stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL) != 0:
-    pytest.skip('the catkin workspace is not sourced', allow_module_level=True)
+from live_ros import in_child, private_ros, skip_without_ros
+
+skip_without_ros('diagnostic_updater')
 
 from ar_markers_correction.sim.camera_geometry import optical_positions  # noqa: E402
 from ar_markers_correction.sim.world import CameraModel, Marker  # noqa: E402
@@ -49,19 +42,8 @@ MARKERS = [Marker(k, 2.5 + 0.4 * (k % 2), 0.3 * (k // 2 - 1), 0.15 + 0.22 * (k %
 
 @pytest.fixture
 def system(tmp_path):
-    """A private roscore with the nodes; yields ``start(name, cmd)``; stops everything."""
-    port = replay.free_port()
-    env = replay._replay_env(port, str(tmp_path))
-    procs, logs = [], []
-
-    def start(name, cmd):
-        logs.append(open(str(tmp_path / (name + '.log')), 'w'))
-        procs.append(subprocess.Popen(cmd, env=env, stdout=logs[-1], stderr=subprocess.STDOUT,
-                                      preexec_fn=os.setsid))
-    saved = dict(os.environ)
-    try:
-        start('roscore', ['roscore', '-p', str(port)])
-        assert replay._wait_for_master(env), 'roscore did not start'
+    """A private roscore with the nodes; stops everything."""
+    with private_ros(tmp_path) as (env, start):
         w = '_latency_window:=%d' % WINDOW
         start('mount', ['rosrun', 'tf2_ros', 'static_transform_publisher'] + MOUNT)
         start('odomNoise', ['rosrun', 'ar_markers_correction', 'odomNoise.py', '_seed:=3', w])
@@ -74,15 +56,7 @@ def system(tmp_path):
                            'camera_info:=/camera/camera_info', w])
         assert replay._wait_for_nodes(env, ['/odomNoise', '/ar_marker_corrector',
                                             '/turtlebotEKF', '/ar_detector']), 'no nodes'
-        os.environ.update(env)
         yield
-    finally:
-        for p in reversed(procs):
-            replay._stop(p)
-        for f in logs:
-            f.close()
-        os.environ.clear()
-        os.environ.update(saved)
 
 
 def drive(rospy, seconds):
@@ -158,6 +132,10 @@ def landmarks_on_subscribe(rospy, timeout=10.0):
 
 
 def test_every_node_reports_its_latency_on_diagnostics(system):
+    in_child(_every_node_reports_its_latency_on_diagnostics)
+
+
+def _every_node_reports_its_latency_on_diagnostics():
     import rospy
     rospy.init_node('latency_test', anonymous=True, disable_signals=True)
     n_odom = drive(rospy, 5.0)

@@ -20,21 +20,15 @@ it); ``poses_on_frame`` on ``/diagnostics`` counts the second poses.
 Skipped when ROS (roscore, the built package) is not available.
 """
 import math
-import os
-import shutil
-import subprocess
 import threading
 import time
 
 import numpy as np
 import pytest
 
-pytest.importorskip('rospy')
-pytest.importorskip('ar_markers_correction.msg')
-if shutil.which('roscore') is None or subprocess.call(
-        ['rospack', 'find', 'ar_markers_correction'], stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL) != 0:
-    pytest.skip('the catkin workspace is not sourced', allow_module_level=True)
+from live_ros import in_child, private_ros, skip_without_ros
+
+skip_without_ros()
 
 from ar_markers_correction.core.pipeline import DEFAULTS, EkfSlamPipeline  # noqa: E402
 from ar_markers_correction.core.transforms import quaternion_to_yaw  # noqa: E402
@@ -49,32 +43,13 @@ COV_INDEX = (0, 1, 5, 6, 7, 11, 30, 31, 35)
 @pytest.fixture
 def system(tmp_path):
     """A private roscore, the two EKF nodes; stops everything."""
-    port = replay.free_port()
-    env = replay._replay_env(port, str(tmp_path))
-    procs, logs = [], []
-
-    def start(name, cmd):
-        logs.append(open(str(tmp_path / (name + '.log')), 'w'))
-        procs.append(subprocess.Popen(cmd, env=env, stdout=logs[-1], stderr=subprocess.STDOUT,
-                                      preexec_fn=os.setsid))
-    saved = dict(os.environ)
-    try:
-        start('roscore', ['roscore', '-p', str(port)])
-        assert replay._wait_for_master(env), 'roscore did not start'
+    with private_ros(tmp_path) as (env, start):
         common = ['rosrun', 'ar_markers_correction', 'turtlebotEKF.py', 'odom:=/odom_in']
         start('ekf_on', common + ['__name:=ekf_on', '_pose_on_frame:=true', '_publish_tf:=true',
                                   '_odom_frame:=odom'])
         start('ekf_off', common + ['__name:=ekf_off'])
         assert replay._wait_for_nodes(env, ['/ekf_on', '/ekf_off']), 'no nodes'
-        os.environ.update(env)
         yield
-    finally:
-        for p in reversed(procs):
-            replay._stop(p)
-        for f in logs:
-            f.close()
-        os.environ.clear()
-        os.environ.update(saved)
 
 
 class Recorder(object):
@@ -130,6 +105,10 @@ def check(row, stamp, pose, cov):
 
 
 def test_pose_on_frame_publishes_the_corrected_pose_at_once(system):
+    in_child(_pose_on_frame_publishes_the_corrected_pose_at_once)
+
+
+def _pose_on_frame_publishes_the_corrected_pose_at_once():
     import rospy
     from nav_msgs.msg import Odometry
     from geometry_msgs.msg import PoseWithCovarianceStamped
