@@ -108,14 +108,13 @@ def test_pose_on_frame_publishes_the_corrected_pose_at_once(system):
     in_child(_pose_on_frame_publishes_the_corrected_pose_at_once)
 
 
-def _pose_on_frame_publishes_the_corrected_pose_at_once():
-    import rospy
+def connect(rospy):
+    """The test's recorders of the nodes' outputs and its publishers, once connected:
+    ``(on, on_cov, off, tf_stamps, pub_odom, pub_frame)``."""
     from nav_msgs.msg import Odometry
     from geometry_msgs.msg import PoseWithCovarianceStamped
     from tf2_msgs.msg import TFMessage
     from ar_markers_correction.msg import PointArray
-    from ar_markers_correction.nodes.messages import markers_from_points, truth_odometry_msg
-    rospy.init_node('pose_on_frame_test', anonymous=True, disable_signals=True)
     on = Recorder(rospy, '/ekf_on/pose', Odometry, lambda m: m.pose)
     on_cov = Recorder(rospy, '/ekf_on/pose_with_covariance', PoseWithCovarianceStamped,
                       lambda m: m.pose)
@@ -132,6 +131,14 @@ def _pose_on_frame_publishes_the_corrected_pose_at_once():
            or off.sub.get_num_connections() < 1) and time.time() < deadline:
         time.sleep(0.05)
     time.sleep(0.5)
+    return on, on_cov, off, tf_stamps, pub_odom, pub_frame
+
+
+def _pose_on_frame_publishes_the_corrected_pose_at_once():
+    import rospy
+    from ar_markers_correction.nodes.messages import markers_from_points, truth_odometry_msg
+    rospy.init_node('pose_on_frame_test', anonymous=True, disable_signals=True)
+    on, on_cov, off, tf_stamps, pub_odom, pub_frame = connect(rospy)
     pipeline = EkfSlamPipeline(dict(DEFAULTS))
     rng = np.random.RandomState(4)
     t0 = rospy.get_time() - 30.0          # stamps in the past: never ahead of the clock
