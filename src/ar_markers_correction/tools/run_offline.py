@@ -37,6 +37,7 @@ See ar_markers_correction.tools.offline for what it does and how it relates to a
 live `rosbag play --clock` through corrector.launch.
 """
 import argparse
+import gc
 import os
 import sys
 import time
@@ -144,6 +145,23 @@ def warn_dropped_markers(bag_path, ids, topic='/ground_truth/markers'):
     return dropped
 
 
+#: Allocations between two young-generation collections of a batch run (Python's default: 700).
+BATCH_GC_THRESHOLD = 10000
+
+
+def batch_gc():
+    """Tune Python's cyclic garbage collector for one batch run: the objects alive now (the
+    modules, the messages' classes) are frozen out of its scans, and it scans the young
+    objects every :data:`BATCH_GC_THRESHOLD` allocations instead of 700. A run allocates
+    millions of small short-lived tuples, lists and floats and makes almost no reference
+    cycles, so the default scans ~100 times per second of data for nothing; the run's peak
+    memory is the same (cirs_real: 67 MB either way, measured), its CPU a few per cent less
+    (``bench/filter_cost``). Only the command line's process: the library and the nodes keep
+    the interpreter's settings."""
+    gc.freeze()
+    gc.set_threshold(BATCH_GC_THRESHOLD, *gc.get_threshold()[1:])
+
+
 def main(argv=None):
     """Entry point of scripts/run_offline (``argv``: the arguments, default ``sys.argv[1:]``);
     returns the exit status."""
@@ -156,6 +174,7 @@ def main(argv=None):
     if not cfg['world'] and not args.config:
         warn_dropped_markers(args.in_bag, cfg['accepted_ids'])
     t0 = time.time()
+    batch_gc()
     res = run_bag(args.in_bag, args.out_bag, progress=progress_bar('offline run'),
                   seed=cfg['noise_seed'], correction=cfg['correction'], noise=cfg['noise'],
                   calibration_file=cfg['calibration'] or '', ekf_params=cfg['ekf'],
