@@ -156,8 +156,9 @@ def batch_gc():
     millions of small short-lived tuples, lists and floats and makes almost no reference
     cycles, so the default scans ~100 times per second of data for nothing; the run's peak
     memory is the same (cirs_real: 67 MB either way, measured), its CPU a few per cent less
-    (``bench/filter_cost``). Only the command line's process: the library and the nodes keep
-    the interpreter's settings."""
+    (``bench/filter_cost``). Called by ``scripts/run_offline`` before :func:`main`, in the
+    command line's own process only: a caller of :func:`main` (the tests), the library and the
+    nodes keep the interpreter's settings."""
     gc.freeze()
     gc.set_threshold(BATCH_GC_THRESHOLD, *gc.get_threshold()[1:])
 
@@ -174,7 +175,6 @@ def main(argv=None):
     if not cfg['world'] and not args.config:
         warn_dropped_markers(args.in_bag, cfg['accepted_ids'])
     t0 = time.time()
-    batch_gc()
     res = run_bag(args.in_bag, args.out_bag, progress=progress_bar('offline run'),
                   seed=cfg['noise_seed'], correction=cfg['correction'], noise=cfg['noise'],
                   calibration_file=cfg['calibration'] or '', ekf_params=cfg['ekf'],
